@@ -1,0 +1,113 @@
+"""One robot's controller: optimizer + codec, speaking in messages.
+
+Both engines drive the same :class:`Agent`: the in-process engine calls its
+methods for all agents phase by phase; the agent process (DDS engine) calls
+them in a loop around a transport. Per time step::
+
+    agent.start_step(k, poses)          # z(k) from the simulator
+    for p in range(p̄):
+        msg = agent.propose(p)          # encode own candidate, publish msg
+        agent.receive(p, inbox)         # others' latest messages -> convex-like check
+    inp = agent.finish_step()           # applied input u_i(k|k)
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+from typing import Mapping, Optional
+
+import numpy as np
+
+from agents.codecs import Codec, CodecError
+from agents.optimizer import DistributedOptimizer
+from netem.messages import Candidate, Input
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class MessageStats:
+    """What this agent sent and what became of the messages it awaited."""
+
+    sent: int = 0
+    expected: int = 0  # (step, iteration, peer) messages this agent awaited
+    received: int = 0  # ... of which the awaited one itself arrived in time
+    newer: int = 0  # ... a newer one was used instead (the awaited one was skipped)
+    stale: int = 0  # ... an older, not yet used one was used
+    missing: int = 0  # ... nothing new: the step of that peer was taken as zero
+    rejected: int = 0  # messages refused (wrong codec, malformed)
+
+    @property
+    def received_fraction(self) -> float:
+        return self.received / self.expected if self.expected else 1.0
+
+
+class Agent:
+    """Robot ``i``'s DMPC controller (Algorithm 1 plus encoding/decoding)."""
+
+    def __init__(self, optimizer: DistributedOptimizer, codec: Codec):
+        self.opt = optimizer
+        self.codec = codec
+        self.i, self.n = optimizer.i, optimizer.n
+        self.k = -1
+        self.stats = MessageStats()
+        # newest candidate of each peer taken this step: (iteration p, decoded u_j)
+        self._used: dict[int, tuple[int, np.ndarray]] = {}
+        self._own: Optional[np.ndarray] = None
+
+    def start_step(self, k: int, z: np.ndarray) -> None:
+        """Begin step k at the measured formation state z(k), (N, 3)."""
+        self.k = k
+        self._used.clear()
+        self.opt.start_step(z)
+
+    def propose(self, p: int) -> Candidate:
+        """Iteration p: compute, encode and return the own candidate message."""
+        self._own = self.opt.propose()
+        self.stats.sent += 1
+        return Candidate(sender=self.i, k=self.k, p=p, codec=self.codec.id,
+                         code=self.codec.pack(self._own))
+
+    def receive(self, p: int, inbox: Mapping[int, Candidate]) -> None:
+        """Finish iteration p with the newest message per peer (the policy chose them).
+
+        A message newer than the awaited (k, p) is used (paper section 5.3); an
+        older one is used if it has not been used yet; a malformed message or a
+        foreign codec id is refused and counted, never fatal.
+        """
+        candidates: dict[int, Optional[np.ndarray]] = {self.i: self._own}
+        for j in range(self.n):
+            if j == self.i:
+                continue
+            self.stats.expected += 1
+            candidates[j] = self._take(j, p, inbox.get(j))
+        self.opt.update(candidates)
+
+    def _take(self, j: int, p: int, msg: Optional[Candidate]) -> Optional[np.ndarray]:
+        prev = self._used.get(j)
+        fresh = msg is not None and msg.k == self.k and (prev is None or msg.p > prev[0])
+        if fresh:
+            try:
+                prev = self._used[j] = (msg.p, self.codec.unpack(msg.codec, bytes(msg.code)))
+            except CodecError as err:
+                fresh = False
+                self.stats.rejected += 1
+                log.error("agent %d: refused candidate from %d (k=%d, p=%d): %s",
+                          self.i, j, msg.k, msg.p, err)
+        if prev is None or (prev[0] < p and not fresh):
+            self.stats.missing += 1
+            return None
+        if prev[0] == p:
+            self.stats.received += 1  # on time, or a newer one taken early and reused now
+        elif prev[0] > p:
+            self.stats.newer += 1
+        else:
+            self.stats.stale += 1
+        return prev[1]
+
+    def finish_step(self) -> Input:
+        """Applied input u_i(k|k) with the agent's own view of the (unscaled) cost."""
+        v, omega = self.opt.applied_input()
+        return Input(robot=self.i, k=self.k, v=float(v), omega=float(omega),
+                     cost=float(self.opt.unscaled_cost()))

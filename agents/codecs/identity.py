@@ -1,0 +1,26 @@
+"""Full communication: the candidate itself, 2H values."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from agents.codecs.base import Codec
+
+
+class IdentityCodec(Codec):
+    """u (H x 2) sent as is; with float64 the reconstruction is exact (full communication)."""
+
+    def __init__(self, horizon: int, dtype: str = "float64"):
+        self.horizon = horizon
+        self.code_length = 2 * horizon
+        self.wire_dtype = np.dtype(dtype)
+
+    @property
+    def id(self) -> str:
+        return f"identity/{self.wire_dtype.name}"
+
+    def encode(self, u: np.ndarray) -> np.ndarray:
+        return np.asarray(u, dtype=float).reshape(-1)
+
+    def decode(self, code: np.ndarray) -> np.ndarray:
+        return np.asarray(code, dtype=float).reshape(self.horizon, 2)

@@ -1,0 +1,1 @@
+"""Sub-commands of ``dmpc``; each module exposes ``register(subparsers)``."""

@@ -1,0 +1,33 @@
+"""``dmpc run CONFIG``: one scenario on its engine, into one run directory."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from cosim.config import load_scenario
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="run a scenario and write its run directory")
+    p.add_argument("config", help="scenario YAML file")
+    p.add_argument("--out", type=Path, help="run directory (default results/runs/<name>)")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a field, e.g. --set codec.name=autoencoder (repeatable)")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=main)
+
+
+def main(args: argparse.Namespace) -> int:
+    from cosim.runner import run_scenario
+
+    s = load_scenario(args.config, args.overrides)
+    out = args.out or Path("results") / "runs" / s.name
+    rec, path = run_scenario(s, out, progress=not args.quiet)
+    sm = rec.summary()
+    keys = ("complete", "steps", "final_cost", "final_position_error_m", "received_fraction",
+            "wall_time_s", "real_time_factor")
+    print(json.dumps({k: sm[k] for k in keys}, indent=None))
+    print(f"run directory: {path}")
+    return 0 if rec.complete else 1

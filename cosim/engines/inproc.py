@@ -1,0 +1,92 @@
+"""The in-process engine: all agents and the plant in one process, lock-step.
+
+Per step k (DESIGN.md, data flow): z(k) to every agent; p̄ iterations in which
+every agent proposes, the bus fans the candidates out and every agent's policy
+gathers its inbox; then every agent's applied input; the plant steps by δt.
+The agents are the same :class:`agents.agent.Agent` objects the DDS agent
+process runs, with the same policies, so both engines give the same numbers.
+"""
+
+from __future__ import annotations
+
+import time
+from typing import Callable, Optional
+
+
+from agents.policies import CommunicationTimeout, make_policy
+from cosim.config import Scenario
+from cosim.plants import PlantError, make_plant
+from cosim.record import RunRecord
+from cosim.wiring import initial_poses, make_agent
+from netem.bus import InMemoryBus
+
+Progress = Callable[[int], None]
+
+
+def run_inproc(s: Scenario, progress: Optional[Progress] = None) -> RunRecord:
+    """Run scenario ``s``; a failure or Ctrl-C ends it early with ``record.error`` set."""
+    n, c = s.n, s.controller
+    rec = RunRecord.empty(s)
+    agents = [make_agent(s, i) for i in range(n)]
+    policies = [make_policy(s.policy, c) for _ in range(n)]
+    bus = InMemoryBus()
+    endpoints = [bus.endpoint(i) for i in range(n)]
+    inboxes: list[dict] = [{} for _ in range(n)]
+    peers = [[j for j in range(n) if j != i] for i in range(n)]
+    rec.payload_bytes_per_message = agents[0].codec.payload_bytes
+    plant = make_plant(s.plant, initial_poses(s), c.dt)
+    t0 = time.perf_counter()
+    try:
+        z = plant.reset()
+        rec.poses[0] = z
+        for k in range(s.steps):
+            for a, ep in zip(agents, endpoints):
+                ep.advance_to(k * c.dt)
+                a.start_step(k, z)
+            for p in range(c.iterations):
+                msgs = [a.propose(p) for a in agents]
+                for ep, m in zip(endpoints, msgs):
+                    ep.publish(m)
+                for i, a in enumerate(agents):
+                    ep = endpoints[i]
+                    policies[i].gather(k, p, peers[i], inboxes[i], ep,
+                                       resend=lambda ep=ep, m=msgs[i]: ep.publish(m), started=ep.now())
+                    a.receive(p, inboxes[i])
+            inputs = [a.finish_step() for a in agents]
+            rec.inputs[k] = [(m.v, m.omega) for m in inputs]
+            rec.costs[k] = [m.cost for m in inputs]
+            z = plant.step(k, rec.inputs[k])
+            rec.poses[k + 1] = z
+            rec.steps_done = k + 1
+            if progress:
+                progress(k + 1)
+    except (PlantError, CommunicationTimeout) as err:
+        rec.error = f"{type(err).__name__}: {err}"
+    except KeyboardInterrupt:
+        rec.error = "interrupted"
+    finally:
+        plant.close()
+        rec.wall_time_s = time.perf_counter() - t0
+    rec.agent_stats = [agent_report(a, pol) for a, pol in zip(agents, policies)]
+    return rec
+
+
+def agent_report(agent, policy) -> dict:
+    """Per-agent entries of ``summary.json``."""
+    m, o, ps = agent.stats, agent.opt.stats, policy.stats
+    return {
+        "robot": agent.i,
+        "sent": m.sent,
+        "expected": m.expected,
+        "received": m.received,
+        "received_fraction": m.received_fraction,
+        "newer_used": m.newer,
+        "stale_used": m.stale,
+        "missing": m.missing,
+        "rejected": m.rejected,
+        "resends": ps.resends,
+        "deadline_misses": ps.deadline_misses,
+        "late_discarded": ps.late,
+        "armijo_failures": o.armijo_failures,
+        "eliminations": o.eliminations,
+    }

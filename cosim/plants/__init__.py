@@ -1,0 +1,19 @@
+"""Plants the engines can step, chosen by the scenario's ``plant`` section."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from cosim.plants.base import Plant, PlantError
+from cosim.plants.exact import ExactUnicyclePlant
+from cosim.plants.settings import ExactPlantSettings
+
+
+def make_plant(settings, initial: np.ndarray, dt: float) -> Plant:
+    """The plant a scenario asks for, at its initial poses."""
+    if isinstance(settings, ExactPlantSettings):
+        return ExactUnicyclePlant(initial, dt)
+    raise PlantError(f"plant: unsupported settings {settings!r}")
+
+
+__all__ = ["Plant", "PlantError", "ExactUnicyclePlant", "make_plant"]

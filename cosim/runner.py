@@ -1,0 +1,31 @@
+"""Run a scenario on the engine it names and write its run directory."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+from cosim.config import Scenario
+from cosim.record import RunRecord
+from cosim.rundir import write_run
+
+
+def run_scenario(s: Scenario, out: Path, progress: bool = True) -> tuple[RunRecord, Path]:
+    """Run ``s`` and write ``out``; returns the record and the directory written."""
+    from cosim.engines.inproc import run_inproc
+
+    engines = {"inproc": run_inproc}
+    if s.engine not in engines:
+        from cosim.config import ConfigError
+
+        raise ConfigError(f"engine: {s.engine!r} is not available yet")
+    if not progress:
+        rec = engines[s.engine](s)
+    else:
+        columns = (TextColumn(f"[bold]{s.name}[/] ({s.engine})"), BarColumn(),
+                   TextColumn("{task.completed}/{task.total} steps"), TimeRemainingColumn())
+        with Progress(*columns, transient=True) as bar:
+            task = bar.add_task("run", total=s.steps)
+            rec = engines[s.engine](s, progress=lambda k: bar.update(task, completed=k))
+    return rec, write_run(rec, out)
