@@ -19,12 +19,18 @@ from cosim.plants import PlantError, make_plant
 from cosim.record import RunRecord
 from cosim.wiring import initial_poses, make_agent
 from netem.bus import InMemoryBus
+from netem.messages import Candidate
 
 Progress = Callable[[int], None]
+Tap = Callable[[Candidate], None]
 
 
-def run_inproc(s: Scenario, progress: Optional[Progress] = None) -> RunRecord:
-    """Run scenario ``s``; a failure or Ctrl-C ends it early with ``record.error`` set."""
+def run_inproc(s: Scenario, progress: Optional[Progress] = None, tap: Optional[Tap] = None) -> RunRecord:
+    """Run scenario ``s``; a failure or Ctrl-C ends it early with ``record.error`` set.
+
+    ``progress(k)`` is called after each step; ``tap(msg)`` sees every candidate
+    message as published (the training-data recorder).
+    """
     n, c = s.n, s.controller
     rec = RunRecord.empty(s)
     agents = [make_agent(s, i) for i in range(n)]
@@ -45,6 +51,9 @@ def run_inproc(s: Scenario, progress: Optional[Progress] = None) -> RunRecord:
                 a.start_step(k, z)
             for p in range(c.iterations):
                 msgs = [a.propose(p) for a in agents]
+                if tap:
+                    for m in msgs:
+                        tap(m)
                 for ep, m in zip(endpoints, msgs):
                     ep.publish(m)
                 for i, a in enumerate(agents):
