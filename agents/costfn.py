@@ -21,10 +21,10 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from agents.formation import horizon_cost, n_parameters
+from agents.formation import n_parameters, predict, trajectory_cost
 
 # Bump when the generated code changes meaning, so stale caches are not reused.
-_CODEGEN_VERSION = "1"
+_CODEGEN_VERSION = "4"
 
 _WRAPPER = r"""
 /* Flat-pointer entry points so ctypes needs no pointer arrays per call. */
@@ -44,13 +44,13 @@ CASADI_SYMBOL_EXPORT int dmpc_cost_grad(const double* z0, const double* u, const
   return cost_grad(arg, res, dmpc_iw, dmpc_w, 0);
 }}
 
-/* J for nb input trajectories stored back to back (the convex-like check). */
-CASADI_SYMBOL_EXPORT int dmpc_cost_batch(const double* z0, const double* u, long nb,
-                                         const double* p, double* J) {{
-  for (long b = 0; b < nb; ++b)
-    if (dmpc_cost(z0, u + b * {nu}, p, J + b)) return 1;
-  return 0;
+CASADI_SYMBOL_EXPORT int dmpc_convex(const double* z0, const double* u, const double* gamma,
+                                     const double* w, const double* p, double* out) {{
+  const casadi_real* arg[{arg}] = {{z0, u, gamma, w, p}};
+  casadi_real* res[{res}] = {{out}};
+  return convex(arg, res, dmpc_iw, dmpc_w, 0);
 }}
+
 """
 
 
@@ -63,19 +63,42 @@ def _cache_dir() -> Path:
     return Path(root) / "costfn"
 
 
-def _functions(n: int, horizon: int, dt: float, variant: str) -> tuple[ca.Function, ca.Function]:
+def _nested(v: ca.SX, n: int, horizon: int) -> list[list[tuple]]:
+    """v[(i*H + k)*2 + c] -> v[i][k] = (v, ω): the (N, H, 2) C-order layout of numpy."""
+    return [[(v[(i * horizon + k) * 2], v[(i * horizon + k) * 2 + 1]) for k in range(horizon)]
+            for i in range(n)]
+
+
+def _functions(n: int, horizon: int, dt: float, variant: str) -> tuple[ca.Function, ...]:
+    """cost(z0, u, p) -> J; cost_grad -> (J, ∇_u J); convex(z0, u, γ, w, p) -> (J̃_1..J̃_N, J_new).
+
+    ``convex`` serves the convex-like check (eq. 17): J̃_j of u with only robot j
+    stepped by γ_j, and J of u + Σ w_j γ_j. Each robot's three predictions (at
+    u_i, u_i + γ_i, u_i + w_i γ_i) are built once and shared by all N + 1 costs,
+    3N trajectories instead of N(N+1).
+    """
     z0 = ca.SX.sym("z0", 3 * n)
-    u = ca.SX.sym("u", 2 * n * horizon)
-    p = ca.SX.sym("p", n_parameters(n))
-    z_rows = [[z0[3 * i + c] for c in range(3)] for i in range(n)]
-    u_nested = [
-        [(u[(i * horizon + k) * 2], u[(i * horizon + k) * 2 + 1]) for k in range(horizon)]
-        for i in range(n)
-    ]
-    J = horizon_cost(z_rows, u_nested, p, dt, variant, ca)
-    cost = ca.Function("cost", [z0, u, p], [J])
-    cost_grad = ca.Function("cost_grad", [z0, u, p], [J, ca.gradient(J, u)])
-    return cost, cost_grad
+    u, gamma = ca.SX.sym("u", 2 * n * horizon), ca.SX.sym("gamma", 2 * n * horizon)
+    w, p = ca.SX.sym("w", n), ca.SX.sym("p", n_parameters(n))
+    zr = [[z0[3 * i + c] for c in range(3)] for i in range(n)]
+    U, G = _nested(u, n, horizon), _nested(gamma, n, horizon)
+    stepped = [[(a[0] + g[0], a[1] + g[1]) for a, g in zip(U[i], G[i])] for i in range(n)]
+    weighted = [[(a[0] + w[i] * g[0], a[1] + w[i] * g[1]) for a, g in zip(U[i], G[i])] for i in range(n)]
+    base = [predict(zr[i], U[i], dt, ca) for i in range(n)]
+    moved = [predict(zr[i], stepped[i], dt, ca) for i in range(n)]
+    J = trajectory_cost(base, U, p, variant, ca)
+    singles = []
+    for j in range(n):
+        traj = [moved[i] if i == j else base[i] for i in range(n)]
+        inputs = [stepped[i] if i == j else U[i] for i in range(n)]
+        singles.append(trajectory_cost(traj, inputs, p, variant, ca))
+    new = trajectory_cost([predict(zr[i], weighted[i], dt, ca) for i in range(n)], weighted, p, variant, ca)
+    return (
+        ca.Function("cost", [z0, u, p], [J]),
+        ca.Function("cost_grad", [z0, u, p], [J, ca.gradient(J, u)]),
+        # the N + 1 costs share sub-expressions that only CSE finds (~25 % fewer instructions)
+        ca.Function("convex", [z0, u, gamma, w, p], [ca.cse(ca.vertcat(*singles, new))]),
+    )
 
 
 def build_library(n: int, horizon: int, dt: float, variant: str) -> Path:
@@ -86,19 +109,18 @@ def build_library(n: int, horizon: int, dt: float, variant: str) -> Path:
     if target.exists():
         return target
     target.parent.mkdir(parents=True, exist_ok=True)
-    cost, cost_grad = _functions(n, horizon, dt, variant)
+    functions = _functions(n, horizon, dt, variant)
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
         src = Path(tmp) / "cost.c"
         gen = ca.CodeGenerator("cost", {"casadi_real": "double", "casadi_int": "long long int"})
-        gen.add(cost)
-        gen.add(cost_grad)
+        for f in functions:
+            gen.add(f)
         gen.generate(tmp + "/")
         sizes = dict(
-            iw=max(cost.sz_iw(), cost_grad.sz_iw()),
-            w=max(cost.sz_w(), cost_grad.sz_w()),
-            arg=max(cost_grad.sz_arg(), 3),
-            res=max(cost_grad.sz_res(), 2),
-            nu=2 * n * horizon,
+            iw=max(f.sz_iw() for f in functions),
+            w=max(f.sz_w() for f in functions),
+            arg=max(f.sz_arg() for f in functions),
+            res=max(f.sz_res() for f in functions),
         )
         with src.open("a") as f:
             f.write(_WRAPPER.format(**sizes))
@@ -117,8 +139,8 @@ def _load(path: str) -> ctypes.CDLL:
     ptr = ctypes.c_void_p
     lib.dmpc_cost.argtypes = [ptr] * 4
     lib.dmpc_cost_grad.argtypes = [ptr] * 5
-    lib.dmpc_cost_batch.argtypes = [ptr, ptr, ctypes.c_long, ptr, ptr]
-    for f in (lib.dmpc_cost, lib.dmpc_cost_grad, lib.dmpc_cost_batch):
+    lib.dmpc_convex.argtypes = [ptr] * 6
+    for f in (lib.dmpc_cost, lib.dmpc_cost_grad, lib.dmpc_convex):
         f.restype = ctypes.c_int
     return lib
 
@@ -135,13 +157,17 @@ class CompiledCost:
             raise ValueError(f"cost parameters: expected {n_parameters(n)} values, got {len(params)}")
         self.n, self.horizon = n, horizon
         lib = _load(str(build_library(n, horizon, dt, variant)))
-        self._cost, self._cost_grad, self._batch = lib.dmpc_cost, lib.dmpc_cost_grad, lib.dmpc_cost_batch
+        self._cost, self._cost_grad, self._convex = lib.dmpc_cost, lib.dmpc_cost_grad, lib.dmpc_convex
         self._z0 = np.zeros(3 * n)
         self._p = np.array(params, dtype=float)
         self._u = np.zeros((n, horizon, 2))
         self._J = np.zeros(1)
         self._g = np.zeros((n, horizon, 2))
-        self._a = {k: getattr(self, k).ctypes.data for k in ("_z0", "_p", "_u", "_J", "_g")}
+        self._gamma = np.zeros((n, horizon, 2))
+        self._w = np.zeros(n)
+        self._out = np.zeros(n + 1)
+        names = ("_z0", "_p", "_u", "_J", "_g", "_gamma", "_w", "_out")
+        self._a = {k: getattr(self, k).ctypes.data for k in names}
 
     @property
     def scale(self) -> float:
@@ -167,11 +193,12 @@ class CompiledCost:
             raise CostError("evaluating ∇J failed")
         return float(self._J[0]), self._g
 
-    def values(self, batch: np.ndarray) -> np.ndarray:
-        """Scaled J̃ for each of B input trajectories, batch shape (B, N, H, 2)."""
-        batch = np.ascontiguousarray(batch, dtype=float)
-        out = np.empty(len(batch))
+    def convex_costs(self, u: np.ndarray, gamma: np.ndarray, w: np.ndarray) -> np.ndarray:
+        """Scaled (J̃(ũ_1), …, J̃(ũ_N), J̃(u + Σ_j w_j γ_j)) for the convex-like check (eq. 17)."""
+        np.copyto(self._u, u)
+        np.copyto(self._gamma, gamma)
+        np.copyto(self._w, w)
         a = self._a
-        if self._batch(a["_z0"], batch.ctypes.data, len(batch), a["_p"], out.ctypes.data):
-            raise CostError("evaluating J (batch) failed")
-        return out
+        if self._convex(a["_z0"], a["_u"], a["_gamma"], a["_w"], a["_p"], a["_out"]):
+            raise CostError("evaluating the convex-like check failed")
+        return self._out.copy()

@@ -97,20 +97,31 @@ def stage_cost(poses, inputs, p, xp):
     return p[-1] * cost
 
 
-def horizon_cost(z0, u, p, dt, variant, xp):
-    """J (eq. 12) with the prediction substituted: Σ_k l(z_{k+1}, u_k) or Σ_k l(z_k, u_k).
+def predict(z0, u_i, dt, xp):
+    """Forward-Euler prediction of one robot: poses z_0..z_H for inputs u_i[0..H-1]."""
+    poses = [tuple(z0)]
+    for uk in u_i:
+        poses.append(euler_step(poses[-1], uk, dt, xp))
+    return poses
 
-    z0: list of N (x, y, θ); u: nested u[i][k] = (v, ω).
+
+def trajectory_cost(trajectories, u, p, variant, xp):
+    """J (eq. 12) of predicted trajectories: Σ_k l(z_{k+1}, u_k) or Σ_k l(z_k, u_k).
+
+    trajectories[i] = poses z_0..z_H of robot i, u[i][k] = (v, ω).
     """
-    n, horizon = len(z0), len(u[0])
-    poses = [tuple(zi) for zi in z0]
-    total = 0.0
-    for k in range(horizon):
-        inputs = [u[i][k] for i in range(n)]
-        nxt = [euler_step(poses[i], inputs[i], dt, xp) for i in range(n)]
-        total += stage_cost(nxt if variant == "next_state" else poses, inputs, p, xp)
-        poses = nxt
-    return total
+    n, horizon = len(u), len(u[0])
+    shift = 1 if variant == "next_state" else 0
+    return sum(
+        stage_cost([trajectories[i][k + shift] for i in range(n)], [u[i][k] for i in range(n)], p, xp)
+        for k in range(horizon)
+    )
+
+
+def horizon_cost(z0, u, p, dt, variant, xp):
+    """J with the prediction substituted; z0: N poses (x, y, θ), u: nested u[i][k] = (v, ω)."""
+    trajectories = [predict(z0[i], u[i], dt, xp) for i in range(len(z0))]
+    return trajectory_cost(trajectories, u, p, variant, xp)
 
 
 def reference_cost(z0: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float, variant: str) -> float:

@@ -51,7 +51,8 @@ class DistributedOptimizer:
         self.last_cost = np.nan  # scaled J̃ of the view after the latest update
         self._started = False
         self._gamma = np.zeros_like(self.view)
-        self._batch = np.zeros((self.n + 1, self.n, self.horizon, 2))
+        self._cand = np.zeros_like(self.view)
+        self._heard = np.zeros(self.n, dtype=bool)
         self._trial = np.zeros_like(self.view)
 
     # -- time step -------------------------------------------------------------------------
@@ -80,7 +81,7 @@ class DistributedOptimizer:
         s, i, u = self.settings, self.i, self.view
         j0, grad = self.cost.value_and_gradient(u)
         g = grad[i]
-        nu = np.clip(u[i] - g, self.lower, self.upper) - u[i]  # ν = P(u - ∇_i J̃) - u
+        nu = np.minimum(np.maximum(u[i] - g, self.lower), self.upper) - u[i]  # ν = P(u - ∇_i J̃) - u
         slope = float(np.vdot(g, nu))  # ∇_i J̃ᵀν ≤ 0
         self.last_cost = j0
         alpha = self._armijo(j0, nu, slope)
@@ -113,21 +114,21 @@ class DistributedOptimizer:
         u_j stays. Received candidates are clipped to the bounds; each step is
         recovered from this agent's own view, γ_j = (u_j^[p+1] - u_j^[p]) / w_j.
         """
-        n, u, gamma = self.n, self.view, self._gamma
+        n, u, gamma, cand = self.n, self.view, self._gamma, self._cand
+        heard = self._heard
         for j in range(n):
             c = candidates.get(j)
-            if c is None:
-                gamma[j] = 0.0
-            else:
-                gamma[j] = (np.clip(c, self.lower, self.upper) - u[j]) * n
-        batch = self._batch
-        batch[:] = u
-        for j in range(n):  # ũ_j: only robot j takes its full step
-            batch[j, j] += gamma[j]
+            heard[j] = c is not None
+            if heard[j]:
+                cand[j] = c
+        np.maximum(cand, self.lower, out=cand)
+        np.minimum(cand, self.upper, out=cand)
+        np.subtract(cand, u, out=gamma)
+        gamma *= n
+        gamma[~heard] = 0.0
         w = np.full(n, 1.0 / n)
-        batch[n] = u + w[:, None, None] * gamma
-        costs = self.cost.values(batch)
-        j_single, j_new = costs[:n], costs[n]
+        costs = self.cost.convex_costs(u, gamma, w)
+        j_single, j_new = costs[:n], costs[n]  # J̃(ũ_j): only robot j takes its full step
         active = np.ones(n, dtype=bool)
         while active.sum() > 1 and j_new > float(w @ j_single):
             worst = int(np.argmax(np.where(active, j_single, -np.inf)))
@@ -135,7 +136,6 @@ class DistributedOptimizer:
             w[worst] = 0.0
             w /= w.sum()
             self.stats.eliminations += 1
-            batch[n] = u + w[:, None, None] * gamma
-            j_new = self.cost.value(batch[n])
-        u[:] = batch[n]
+            j_new = self.cost.value(u + w[:, None, None] * gamma)
+        u += w[:, None, None] * gamma
         self.last_cost = j_new

@@ -117,10 +117,11 @@ def _resolve_network(doc: dict) -> dict:
 def format_validation_error(err: ValidationError) -> str:
     lines = []
     for e in err.errors():
-        loc = ".".join(str(x) for x in e["loc"]) or "(scenario)"
+        loc = ".".join(str(x) for x in e["loc"])
         msg = e["msg"].removeprefix("Value error, ")
         got = "" if e["type"] in ("missing", "value_error") else f" (got {e.get('input')!r})"
-        lines.append(f"{loc}: {msg}{got}")
+        # whole-scenario checks name their fields in the message itself
+        lines.append(f"{loc}: {msg}{got}" if loc else f"{msg}{got}")
     return "; ".join(lines)
 
 

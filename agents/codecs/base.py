@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 
 import numpy as np
@@ -44,7 +45,15 @@ class Codec(ABC):
 
     def pack(self, u: np.ndarray) -> bytes:
         """Wire bytes of the code of u."""
-        return self.encode(u).astype(self.wire_dtype).tobytes()
+        return self.code_to_bytes(self.encode(u))
+
+    def code_to_bytes(self, code: np.ndarray) -> bytes:
+        """The wire form of a code: a cast to the wire dtype (codecs with bit packing override)."""
+        return np.asarray(code).astype(self.wire_dtype).tobytes()
+
+    def bytes_to_code(self, data: bytes) -> np.ndarray:
+        """Inverse of :meth:`code_to_bytes`, as float64 values (length already checked)."""
+        return np.frombuffer(data, dtype=self.wire_dtype).astype(float)
 
     def unpack(self, codec_id: str, data: bytes) -> np.ndarray:
         """Decoded candidate (H, 2) from a message, or :class:`CodecError` naming the problem."""
@@ -52,7 +61,9 @@ class Codec(ABC):
             raise CodecError(f"codec id {codec_id!r} is not this agent's codec {self.id!r}")
         if len(data) != self.payload_bytes:
             raise CodecError(f"code has {len(data)} bytes, codec {self.id!r} expects {self.payload_bytes}")
-        code = np.frombuffer(data, dtype=self.wire_dtype).astype(float)
-        if not np.all(np.isfinite(code)):
-            raise CodecError("code contains non-finite values")
+        code = self.bytes_to_code(data)
+        # a finite sum proves every value finite (inf and nan propagate); an
+        # overflowing sum means values near 1e308, which no bounded input code has
+        if not math.isfinite(code.sum()):
+            raise CodecError("code contains non-finite or absurdly large values")
         return self.decode(code)

@@ -14,10 +14,11 @@ class IdentityCodec(Codec):
         self.horizon = horizon
         self.code_length = 2 * horizon
         self.wire_dtype = np.dtype(dtype)
+        self._id = f"identity/{self.wire_dtype.name}"
 
     @property
     def id(self) -> str:
-        return f"identity/{self.wire_dtype.name}"
+        return self._id
 
     def encode(self, u: np.ndarray) -> np.ndarray:
         return np.asarray(u, dtype=float).reshape(-1)

@@ -1,0 +1,87 @@
+"""Closed loop on the in-process engine against the issue's convergence standards."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim.config import validate_scenario
+from cosim.engines import inproc
+from cosim.plants import PlantError
+from cosim.record import time_below
+from cosim.rundir import FILES
+from cosim.runner import run_scenario
+from cosim.tasks import random_task
+
+SUMMARY_KEYS = {
+    "final_cost", "final_cost_per_agent", "final_position_error_m", "final_heading_error_rad",
+    "time_to_cost_below", "steps", "sim_time_s", "wall_time_s", "messages_sent",
+    "messages_received", "received_fraction", "payload_bytes_per_message", "complete",
+}
+
+
+def test_paper_example_full_communication(paper_exact, tmp_path):
+    rec, out = run_scenario(paper_exact, tmp_path / "run", progress=False)
+    sm = json.loads((out / "summary.json").read_text())
+    assert SUMMARY_KEYS <= sm.keys()
+    assert sm["complete"] and sm["steps"] == 800 and sm["sim_time_s"] == 200.0
+    assert sm["final_cost"] <= 1e-15
+    assert max(sm["final_position_error_m"]) <= 1e-4
+    assert sm["time_to_cost_below"]["1e-08"] <= 40.0
+    assert sm["received_fraction"] == 1.0 and sm["messages_sent"] == 2 * 800 * 3
+    assert sm["payload_bytes_per_message"] == 320  # 40 float64
+    # the run directory is whole, and its tables are what the summary says
+    assert sorted(p.name for p in out.iterdir()) == sorted(FILES)
+    assert not (tmp_path / "run.partial").exists()
+    traj = pd.read_parquet(out / "trajectory.parquet")
+    cost = pd.read_parquet(out / "cost.parquet")
+    assert len(traj) == 801 * 2 and len(cost) == 800 * 2
+    last = traj[traj.step == 800].sort_values("robot")
+    np.testing.assert_allclose(last[["x", "y", "theta"]].to_numpy(), rec.poses[800])
+    assert cost[(cost.step == 799) & (cost.agent == 0)].cost.item() == sm["final_cost"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", range(10))
+def test_random_tasks_converge(seed):
+    n = 2 + seed % 3
+    doc = random_task(seed, n)
+    doc["plant"] = {"model": "exact_unicycle"}
+    sm = inproc.run_inproc(validate_scenario(doc)).summary()
+    assert sm["complete"]
+    assert sm["final_cost"] <= 1e-14, sm["time_to_cost_below"]
+
+
+def test_failing_plant_keeps_the_data_and_marks_the_run_incomplete(paper_exact, tmp_path, monkeypatch):
+    real = inproc.make_plant
+
+    class Failing:
+        def __init__(self, plant):
+            self.plant = plant
+
+        def reset(self):
+            return self.plant.reset()
+
+        def step(self, k, u):
+            if k == 7:
+                raise PlantError("doStep failed at step 7")
+            return self.plant.step(k, u)
+
+        def close(self):
+            pass
+
+    monkeypatch.setattr(inproc, "make_plant", lambda *a: Failing(real(*a)))
+    rec, out = run_scenario(paper_exact, tmp_path / "run", progress=False)
+    sm = json.loads((out / "summary.json").read_text())
+    assert sm["complete"] is False and "step 7" in sm["error"] and sm["steps"] == 7
+    assert len(pd.read_parquet(out / "trajectory.parquet")) == 8 * 2
+
+
+def test_time_below_requires_staying_below():
+    c = np.array([1.0, 1e-9, 1.0, 1e-9, 1e-10])
+    assert time_below(c, 1e-8, 0.25) == 0.75
+    assert time_below(c, 1e-20, 0.25) is None
+    assert time_below(np.array([1e-9]), 1e-8, 0.25) == 0.0

@@ -1,0 +1,118 @@
+"""Algorithm 1: every iteration keeps the bounds and never increases J (Stewart et al. 2011)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from agents.costfn import CompiledCost
+from agents.formation import FormationTask
+from agents.optimizer import DistributedOptimizer
+from agents.settings import ControllerSettings, Weights
+from cosim.tasks import circle_offsets
+
+CTRL = ControllerSettings()
+H = CTRL.horizon
+LO = np.array([CTRL.bounds.v[0], CTRL.bounds.omega[0]])
+HI = np.array([CTRL.bounds.v[1], CTRL.bounds.omega[1]])
+
+
+def formation(n: int, seed: int):
+    rng = np.random.default_rng(seed)
+    task = FormationTask((*rng.uniform(-4, 4, 2), rng.uniform(-3, 3)), circle_offsets(n, 1.0, rng.uniform(0, 6)))
+    params = task.cost_parameters(Weights(), CTRL.cost_scale)
+    opts = [DistributedOptimizer(i, n, CompiledCost(n, H, CTRL.dt, CTRL.cost_variant, params), CTRL)
+            for i in range(n)]
+    z = np.column_stack([rng.uniform(-5, 5, (n, 2)), rng.uniform(-3, 3, n)])
+    view = rng.uniform(LO, HI, (n, H, 2))
+    for o in opts:
+        o.start_step(z)
+        o.view[:] = view
+    return opts, z
+
+
+def iterate(opts, drop: set[int] = frozenset()):
+    """One iteration of all agents with full communication, except senders in ``drop``."""
+    cands = [o.propose() for o in opts]
+    for o in opts:
+        o.update({j: c for j, c in enumerate(cands) if j == o.i or j not in drop})
+    return cands
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31), n=st.sampled_from([2, 3, 4]))
+def test_iterations_never_increase_the_cost_and_keep_the_bounds(seed, n):
+    opts, _ = formation(n, seed)
+    before = opts[0].cost.value(opts[0].view)
+    for _ in range(4):
+        cands = iterate(opts)
+        after = opts[0].cost.value(opts[0].view)
+        assert after <= before * (1 + 1e-12)
+        before = after
+        for c in cands:
+            assert np.all(c >= LO - 1e-15) and np.all(c <= HI + 1e-15)
+    for o in opts[1:]:  # full communication: every agent holds the same view
+        np.testing.assert_array_equal(o.view, opts[0].view)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31))
+def test_own_step_satisfies_the_armijo_rule(seed):
+    (o, *_), _ = formation(3, seed)
+    j0, g = o.cost.value_and_gradient(o.view)
+    g = g[o.i].copy()
+    cand = o.propose()
+    gamma = (cand - o.view[o.i]) * o.n  # α ν
+    trial = o.view.copy()
+    trial[o.i] += gamma
+    assert j0 - o.cost.value(trial) >= CTRL.sigma * -np.vdot(g, gamma) * (1 - 1e-9) - 1e-9
+    # the step direction points downhill within the box: ν = P(u - ∇J) - u
+    nu_full = np.clip(o.view[o.i] - g, LO, HI) - o.view[o.i]
+    if np.any(gamma):
+        ratio = gamma[np.abs(nu_full) > 1e-12] / nu_full[np.abs(nu_full) > 1e-12]
+        assert np.ptp(ratio) < 1e-9 and ratio[0] > 0  # γ = α ν with one α > 0
+
+
+def test_missing_message_leaves_that_peers_view_unchanged():
+    opts, _ = formation(3, 7)
+    before = opts[0].view[2].copy()
+    iterate(opts, drop={2})
+    np.testing.assert_array_equal(opts[0].view[2], before)  # γ_2 = 0 in agents 0 and 1
+    np.testing.assert_array_equal(opts[1].view[2], before)
+    assert opts[0].cost.value(opts[0].view) <= opts[0].cost.value(
+        np.concatenate([opts[0].view[:2], before[None]])) * (1 + 1e-12)
+
+
+def test_warm_start_shifts_and_appends_zero():
+    opts, z = formation(2, 3)
+    o = opts[0]
+    view = o.view.copy()
+    o.start_step(z)
+    np.testing.assert_array_equal(o.view[:, :-1], view[:, 1:])
+    np.testing.assert_array_equal(o.view[:, -1], 0.0)
+
+
+def test_first_step_starts_from_a_fraction_of_the_upper_bounds():
+    o = DistributedOptimizer(0, 2, formation(2, 1)[0][0].cost, CTRL)
+    o.start_step(np.zeros((2, 3)))
+    np.testing.assert_allclose(o.view, np.broadcast_to(CTRL.initial_guess_fraction * HI, (2, H, 2)))
+
+
+def test_received_candidates_are_clipped_to_the_bounds():
+    opts, _ = formation(2, 5)
+    o = opts[0]
+    own = o.propose()
+    wild = np.full((H, 2), 10.0)  # a decoder may overshoot the bounds
+    o.update({0: own, 1: wild})
+    assert np.all(o.view[1] <= HI + 1e-15)
+
+
+def test_no_step_at_the_set_point():
+    task = FormationTask((1.0, -2.0, 0.7), circle_offsets(2, 1.0, 0.4))
+    cost = CompiledCost(2, H, CTRL.dt, CTRL.cost_variant, task.cost_parameters(Weights(), CTRL.cost_scale))
+    o = DistributedOptimizer(0, 2, cost, CTRL)
+    o.start_step(task.desired_poses())
+    o.view[:] = 0.0  # J = 0 and ∇J = 0: the formation is at rest at its goal
+    np.testing.assert_array_equal(o.propose(), np.zeros((H, 2)))
