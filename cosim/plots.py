@@ -22,9 +22,9 @@ def plot_trajectories(rec: RunRecord, path: Path, arrows: int = 25) -> None:
     fig, ax = plt.subplots(figsize=(6.5, 6))
     span = float(np.nanmax(np.ptp(z[:, :, :2].reshape(-1, 2), axis=0))) if kk > 1 else 1.0
     length = 0.04 * max(span, 1.0)
-    marks = np.unique(np.linspace(0, kk - 1, min(arrows, kk)).astype(int))
     for i in range(s.n):
         (line,) = ax.plot(z[:, i, 0], z[:, i, 1], lw=1.5, label=f"robot {i}")
+        marks = _even_along_path(z[:, i, :2], arrows)
         for m, k in enumerate(marks):
             x, y, th = z[k, i]
             ax.arrow(x, y, length * np.cos(th), length * np.sin(th), width=0.12 * length,
@@ -41,6 +41,14 @@ def plot_trajectories(rec: RunRecord, path: Path, arrows: int = 25) -> None:
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def _even_along_path(xy: np.ndarray, count: int) -> np.ndarray:
+    """Step indices spaced evenly in arc length (a robot idles at its goal most of the run)."""
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    if arc[-1] <= 0.0:
+        return np.array([0])
+    return np.unique(np.searchsorted(arc, np.linspace(0.0, arc[-1], count)).clip(0, len(xy) - 1))
 
 
 def plot_cost(rec: RunRecord, path: Path) -> None:
