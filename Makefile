@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: install demo test bench clean
+.PHONY: install fmus demo test bench clean
 
 install: $(STAMP)
 
@@ -13,10 +13,18 @@ $(STAMP): pyproject.toml
 	$(BIN)/pip install -q -e '.[train,fmu,dev]'
 	touch $(STAMP)
 
-demo: $(STAMP)
+# plant FMUs from fmus/*.mo; `dmpc fmu build` itself also skips models whose inputs are unchanged
+FMU_STAMP := fmus/build/.stamp.json
+fmus: $(FMU_STAMP)
+
+$(FMU_STAMP): $(STAMP) $(wildcard fmus/*.mo fmus/templates/*) cosim/plants/modelica.py cosim/plants/fmugen.py
+	$(BIN)/dmpc fmu build
+	touch $@
+
+demo: $(STAMP) fmus
 	$(BIN)/dmpc run configs/scenarios/paper_example_n2.yaml --out results/demo
 
-test: $(STAMP)
+test: $(STAMP) fmus
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)

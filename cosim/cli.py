@@ -16,6 +16,7 @@ from cosim.config import ConfigError
 #: modules with a ``register(subparsers)`` function, in help order
 COMMANDS = (
     "cosim.commands.run",
+    "cosim.commands.fmu",
 )
 
 

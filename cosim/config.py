@@ -8,10 +8,10 @@ whose message names every offending field. The CLI turns that into exit code 2.
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, Literal, Union
+from typing import Annotated, Any, Literal, Union
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError, model_validator
 
 from agents.settings import (
     CodecSettings,
@@ -20,7 +20,7 @@ from agents.settings import (
     PolicySettings,
     Pose,
 )
-from cosim.plants.settings import ExactPlantSettings
+from cosim.plants.settings import DEFAULT_FMU, ExactPlantSettings, FmuPlantSettings, plant_kind
 from netem.settings import NetworkProfile
 
 #: repository root: shipped scenarios, network profiles and models live below it
@@ -31,7 +31,8 @@ class ConfigError(ValueError):
     """A scenario is invalid; the message names the field (dotted path) and the problem."""
 
 
-PlantSettings = Union[ExactPlantSettings]
+PlantSettings = Annotated[Union[Annotated[ExactPlantSettings, Tag("exact_unicycle")],
+                                Annotated[FmuPlantSettings, Tag("fmu")]], Discriminator(plant_kind)]
 
 
 class Scenario(BaseModel):
@@ -46,7 +47,7 @@ class Scenario(BaseModel):
     robots: list[Pose] = Field(min_length=2, description="initial pose of each robot")
     formation: FormationSettings
     controller: ControllerSettings = ControllerSettings()
-    plant: PlantSettings = ExactPlantSettings()
+    plant: PlantSettings = FmuPlantSettings(fmu=DEFAULT_FMU)
     codec: CodecSettings = CodecSettings()
     policy: PolicySettings = PolicySettings()
     network: NetworkProfile = NetworkProfile()
