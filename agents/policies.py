@@ -1,19 +1,29 @@
 """Communication policies (paper section 5.3): how long an agent waits for its peers.
 
-A policy fills the agent's *inbox* (newest candidate per peer) for iteration
-(k, p) from a :class:`CandidateSource`. Both policies use a message newer than
-the awaited one when it comes first, and count what they skip.
+A policy fills the agent's *inbox* (one candidate per peer) for iteration
+(k, p) from a :class:`CandidateSource`, and counts what it skips.
 
-- :class:`WaitPolicy` ("waiting"): wait until every peer's (k, p) or newer is in,
-  re-sending the own message every R ms meanwhile; bounded by ``max_wait_s``.
+- :class:`WaitPolicy` ("waiting"): wait until every peer's (k, p) or a newer one
+  is in, re-sending the own message every R ms meanwhile; bounded by ``max_wait_s``.
 - :class:`NoWaitPolicy` ("not waiting"): a deadline of δt/p̄ per iteration; move
   on with the latest information available.
+
+Which message of a peer goes into the inbox: the awaited (k, p) if it has
+arrived; otherwise the newest one of step k that has (paper 5.3: "if robot î
+waits for messages with number k ... but receives message numbered k+1 from
+one, it uses this message"); otherwise nothing new (the agent counts it
+missing). Messages newer than (k, p), of this step or later ones, are held for
+their own iteration. So when a
+peer's (k, p+1) overtakes another peer's (k, p) -- on a loaded host or through
+jitter -- it is still used at iteration p+1, not p, and with a lossless network
+every agent sees exactly the messages of its iteration whatever the arrival
+order: the ``dds`` engine then reproduces ``inproc`` bit for bit.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Protocol, Union
+from typing import Callable, Iterable, Protocol, Union
 
 from agents.settings import ControllerSettings, PolicySettings
 from netem.messages import Candidate
@@ -43,38 +53,69 @@ class PolicyStats:
 Inbox = dict[int, Candidate]
 
 
-def fold(inbox: Inbox, msg: Candidate, k: int, stats: PolicyStats) -> None:
-    """Keep the newest sample per sender; drop samples of earlier steps."""
-    if msg.k < k:
-        stats.late += 1
-        return
-    old = inbox.get(msg.sender)
-    if old is None or (msg.k, msg.p) > (old.k, old.p):
-        inbox[msg.sender] = msg
+class _Gathering:
+    """The messages of each peer not yet used, by (k, p): the awaited one is preferred."""
+
+    stats: PolicyStats
+
+    def __init__(self) -> None:
+        self._held: dict[int, dict[tuple[int, int], Candidate]] = {}
+
+    def _take_in(self, arrivals: Iterable[Candidate], k: int, p: int) -> None:
+        for msg in arrivals:
+            key = (msg.k, msg.p)
+            if msg.k < k:
+                self.stats.late += 1
+            elif key >= (k, p):  # an older one of this step is of no use any more
+                self._held.setdefault(msg.sender, {})[key] = msg
+
+    def _prune(self, k: int, p: int) -> None:
+        """Forget what is older than (k, p) (the agent moved on, e.g. skipped steps)."""
+        for held in self._held.values():
+            for key in [key for key in held if key < (k, p)]:
+                del held[key]
+
+    def _ready(self, peers: list[int], inbox: Inbox, k: int, p: int) -> bool:
+        """Every peer's (k, p) or a newer one has arrived."""
+        return all(self._held.get(j) or (j in inbox and (inbox[j].k, inbox[j].p) >= (k, p)) for j in peers)
+
+    def _select(self, peers: list[int], inbox: Inbox, k: int, p: int) -> None:
+        """Put each peer's awaited (k, p), else its newest, into the inbox; drop what is used up."""
+        for j in peers:
+            held = self._held.get(j)
+            if not held:
+                continue
+            msg = held.get((k, p))
+            if msg is None:
+                same_step = [key for key in held if key[0] == k]
+                if not same_step:  # only later steps' messages: they wait for their step
+                    continue
+                msg = held[max(same_step)]
+            inbox[j] = msg
+            used = (msg.k, msg.p)  # a newer one used now makes the ones before it useless
+            for key in [key for key in held if key <= (k, p) or key < used]:
+                del held[key]
 
 
-def complete(inbox: Inbox, peers: list[int], k: int, p: int) -> bool:
-    """Every peer's (k, p) or a newer one is in."""
-    return all(j in inbox and (inbox[j].k, inbox[j].p) >= (k, p) for j in peers)
-
-
-class WaitPolicy:
+class WaitPolicy(_Gathering):
     """Wait for every awaited message, re-sending the own one every ``resend_ms``."""
 
     name = "wait"
 
     def __init__(self, settings: PolicySettings):
+        super().__init__()
         self.resend_s = settings.resend_ms / 1000.0
         self.max_wait_s = settings.max_wait_s
         self.stats = PolicyStats()
 
     def gather(self, k: int, p: int, peers: list[int], inbox: Inbox, source: CandidateSource,
                resend: Callable[[], None], started: float) -> None:
+        self._prune(k, p)
         now = source.now()
         give_up, next_resend = now + self.max_wait_s, now + self.resend_s
-        while not complete(inbox, peers, k, p):
+        while not self._ready(peers, inbox, k, p):
             if now >= give_up:
-                missing = [j for j in peers if j not in inbox or (inbox[j].k, inbox[j].p) < (k, p)]
+                missing = [j for j in peers if not self._ready([j], inbox, k, p)]
                 raise CommunicationTimeout(
                     f"no candidate (k={k}, p={p}) from robots {missing} within {self.max_wait_s} s"
                 )
@@ -82,32 +123,35 @@ class WaitPolicy:
                 resend()
                 self.stats.resends += 1
                 next_resend = now + self.resend_s
-            for msg in source.poll_candidates(max(0.0, min(next_resend, give_up) - now)):
-                fold(inbox, msg, k, self.stats)
+            self._take_in(source.poll_candidates(max(0.0, min(next_resend, give_up) - now)), k, p)
             now = source.now()
+        self._select(peers, inbox, k, p)
 
 
-class NoWaitPolicy:
+class NoWaitPolicy(_Gathering):
     """Keep the real-time budget: at most ``deadline_s`` (default δt/p̄) per iteration."""
 
     name = "no-wait"
 
     def __init__(self, settings: PolicySettings, controller: ControllerSettings):
+        super().__init__()
         self.deadline_s = settings.deadline_s or controller.dt / controller.iterations
         self.stats = PolicyStats()
 
     def gather(self, k: int, p: int, peers: list[int], inbox: Inbox, source: CandidateSource,
                resend: Callable[[], None], started: float) -> None:
+        self._prune(k, p)
         deadline = started + self.deadline_s
-        while True:
+        done = self._ready(peers, inbox, k, p)
+        while not done:
             now = source.now()
-            done = complete(inbox, peers, k, p)
-            if done or now >= deadline:
+            if now >= deadline:
                 break
-            for msg in source.poll_candidates(deadline - now):
-                fold(inbox, msg, k, self.stats)
+            self._take_in(source.poll_candidates(deadline - now), k, p)
+            done = self._ready(peers, inbox, k, p)
         if not done:
             self.stats.deadline_misses += 1
+        self._select(peers, inbox, k, p)
 
 
 Policy = Union[WaitPolicy, NoWaitPolicy]

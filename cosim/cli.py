@@ -17,6 +17,9 @@ from cosim.config import ConfigError
 COMMANDS = (
     "cosim.commands.run",
     "cosim.commands.fmu",
+    "cosim.commands.sim",
+    "cosim.commands.agent",
+    "cosim.commands.record",
 )
 
 

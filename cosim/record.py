@@ -9,6 +9,7 @@ its own view after its last iteration of step k.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, Optional
 
 import numpy as np
@@ -35,6 +36,7 @@ class RunRecord:
     agent_stats: list[dict[str, Any]] = field(default_factory=list)
     payload_bytes_per_message: int = 0
     extra: dict[str, Any] = field(default_factory=dict)  # engine-specific summary entries
+    files: dict[str, Path] = field(default_factory=dict)  # run-directory name -> file/dir to move in
 
     @classmethod
     def empty(cls, s: Scenario) -> "RunRecord":

@@ -13,9 +13,10 @@ from cosim.rundir import write_run
 
 def run_scenario(s: Scenario, out: Path, progress: bool = True) -> tuple[RunRecord, Path]:
     """Run ``s`` and write ``out``; returns the record and the directory written."""
+    from cosim.engines.dds import run_dds
     from cosim.engines.inproc import run_inproc
 
-    engines = {"inproc": run_inproc}
+    engines = {"inproc": run_inproc, "dds": run_dds}
     if s.engine not in engines:
         from cosim.config import ConfigError
 
@@ -28,4 +29,4 @@ def run_scenario(s: Scenario, out: Path, progress: bool = True) -> tuple[RunReco
         with Progress(*columns, transient=True) as bar:
             task = bar.add_task("run", total=s.steps)
             rec = engines[s.engine](s, progress=lambda k: bar.update(task, completed=k))
-    return rec, write_run(rec, out)
+    return rec, write_run(rec, out, extra_files=rec.files or None)

@@ -5,29 +5,68 @@ in publication order, as a keyed DDS topic with enough history would deliver it
 on loopback. Each endpoint has its own virtual clock, advanced only by waiting
 in :meth:`BusEndpoint.poll_candidates`, so a waiting policy that would block
 forever times out in virtual time instead of hanging the process.
+
+With a network profile (``InMemoryBus(network=profile, seed=s)``) every
+candidate goes through the same link models as on DDS (:mod:`netem.links`), on
+the virtual clocks: sent at the sender's clock, held until its delivery time,
+lost or queued per link; with a shared medium, one medium for all endpoints.
+Without one (the default) nothing changes: delivery is immediate and lossless.
 """
 
 from __future__ import annotations
 
 from collections import deque
+from typing import Optional
 
-from netem.messages import Candidate
+from netem.delivery import DeliveryQueue
+from netem.links import Medium, NodeEmulator, wire_bytes
+from netem.messages import Candidate, payload_size
+from netem.settings import NetworkProfile
+
+
+def _name(owner: int) -> str:
+    return f"agent{owner}"
 
 
 class InMemoryBus:
     """Fan-out of candidate samples between the endpoints of one process."""
 
-    def __init__(self) -> None:
+    def __init__(self, network: Optional[NetworkProfile] = None, seed: int = 0) -> None:
         self._endpoints: dict[int, "BusEndpoint"] = {}
+        self.network = network if network is not None and "candidate" in network.topics else None
+        self.seed = seed
+        self.medium: Optional[Medium] = None
+        if self.network is not None and self.network.shared_medium is not None:
+            self.medium = Medium(self.network.shared_medium, self.network.queue_packets)
 
     def endpoint(self, owner: int) -> "BusEndpoint":
         ep = self._endpoints[owner] = BusEndpoint(self, owner)
+        if self.network is not None:
+            ep.emulator = NodeEmulator(self.network, self.seed, _name(owner),
+                                       topology=lambda topic, src: [], medium=self.medium)
         return ep
 
     def _deliver(self, msg: Candidate, sender: int) -> None:
-        for owner, ep in self._endpoints.items():
-            if owner != sender:
-                ep.queue.append(msg)
+        if self.network is None:
+            for owner, ep in self._endpoints.items():
+                if owner != sender:
+                    ep.queue.append(msg)
+            return
+        t = self._endpoints[sender].clock
+        wire = wire_bytes(payload_size(msg), True, self.network.mac_overhead_bytes)
+        receivers = [ep for owner, ep in sorted(self._endpoints.items()) if owner != sender]
+        slot = None
+        if self.medium is not None:
+            slot = self.medium.occupy(t, wire, len(receivers))
+        for rank, ep in enumerate(receivers):
+            link = ep.emulator.link("candidate", _name(sender))
+            if self.medium is not None and slot is None:  # the sender's queue was full
+                link.stats.packets += 1
+                link.stats.queue_dropped += 1
+                continue
+            t_deliver = link.transmit(t, wire, slot(rank) if slot is not None else None)
+            if t_deliver is not None:
+                ep.pending.push(t_deliver, t, msg)
 
 
 class BusEndpoint:
@@ -36,6 +75,8 @@ class BusEndpoint:
     def __init__(self, bus: InMemoryBus, owner: int):
         self.bus, self.owner = bus, owner
         self.queue: deque[Candidate] = deque()
+        self.pending: DeliveryQueue = DeliveryQueue()  # emulated network: held until delivery
+        self.emulator: Optional[NodeEmulator] = None
         self.clock = 0.0
         self.published = 0
 
@@ -44,6 +85,8 @@ class BusEndpoint:
         self.bus._deliver(msg, self.owner)
 
     def poll_candidates(self, timeout_s: float) -> list[Candidate]:
+        if self.emulator is not None:
+            return self._poll_emulated(timeout_s)
         if not self.queue:
             self.clock += timeout_s  # nothing will arrive: waiting only passes time
             return []
@@ -51,9 +94,23 @@ class BusEndpoint:
         self.queue.clear()
         return out
 
+    def _poll_emulated(self, timeout_s: float) -> list[Candidate]:
+        due = self.pending.pop_due(self.clock)
+        if due:
+            return due
+        nxt = self.pending.next_time()
+        if nxt is not None and nxt <= self.clock + timeout_s:
+            self.clock = max(self.clock, nxt)  # wait exactly until the next delivery
+            return self.pending.pop_due(self.clock)
+        self.clock += timeout_s
+        return []
+
     def now(self) -> float:
         return self.clock
 
     def advance_to(self, t: float) -> None:
         """Engine pacing: no endpoint clock runs behind simulated time."""
         self.clock = max(self.clock, t)
+
+    def netem_stats(self) -> dict:
+        return self.emulator.stats() if self.emulator is not None else {}

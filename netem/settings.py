@@ -1,12 +1,141 @@
-"""Validated network profiles (``configs/networks/*.yaml`` or inline in a scenario)."""
+"""Validated network profiles (``configs/networks/*.yaml`` or inline in a scenario).
+
+A profile says how the emulated network treats every packet of the data topics
+(:mod:`netem.links` implements it). It is applied per link on the receiving side:
+the link from sender ``s`` to receiver ``r`` has its own delay, loss process and
+(unless the medium is shared) its own bandwidth queue, so a loss hits one receiver.
+
+Sizes are real on-wire sizes: the serialized payload plus the RTPS, UDP and IPv4
+headers (measured, DESIGN.md) plus ``mac_overhead_bytes`` per packet; airtime on a
+shared medium adds ``airtime_overhead_us`` per packet (preamble, inter-frame
+spaces, backoff, link-layer acknowledgement).
+"""
 
 from __future__ import annotations
 
-from pydantic import BaseModel, ConfigDict, Field
+from typing import Annotated, Literal, Optional, Union
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+_STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+Probability = Annotated[float, Field(ge=0.0, le=1.0)]
+
+
+class NoLoss(BaseModel):
+    """No packet is lost."""
+
+    model_config = _STRICT
+    model: Literal["none"] = "none"
+
+    @property
+    def mean_rate(self) -> float:
+        return 0.0
+
+
+class BernoulliLoss(BaseModel):
+    """Every packet is lost independently with probability ``rate``."""
+
+    model_config = _STRICT
+    model: Literal["bernoulli"] = "bernoulli"
+    rate: Probability = Field(description="loss probability of each packet")
+
+    @property
+    def mean_rate(self) -> float:
+        return self.rate
+
+
+class GilbertElliottLoss(BaseModel):
+    """Two-state Markov loss (bursts): a good and a bad state with their own loss rates.
+
+    Per packet the state changes good -> bad with ``p_good_bad`` and bad -> good with
+    ``p_bad_good``; the stationary loss rate is π_B·loss_bad + (1-π_B)·loss_good with
+    π_B = p_good_bad / (p_good_bad + p_bad_good); the mean burst length is 1/p_bad_good.
+    """
+
+    model_config = _STRICT
+    model: Literal["gilbert_elliott"] = "gilbert_elliott"
+    p_good_bad: Probability = Field(description="P(good -> bad) per packet")
+    p_bad_good: Probability = Field(description="P(bad -> good) per packet")
+    loss_good: Probability = Field(0.0, description="loss probability in the good state")
+    loss_bad: Probability = Field(1.0, description="loss probability in the bad state")
+
+    @model_validator(mode="after")
+    def _ergodic(self) -> "GilbertElliottLoss":
+        if self.p_good_bad + self.p_bad_good <= 0.0:
+            raise ValueError("p_good_bad + p_bad_good must be > 0 (otherwise the state never changes)")
+        return self
+
+    @property
+    def bad_fraction(self) -> float:
+        return self.p_good_bad / (self.p_good_bad + self.p_bad_good)
+
+    @property
+    def mean_rate(self) -> float:
+        pb = self.bad_fraction
+        return pb * self.loss_bad + (1.0 - pb) * self.loss_good
+
+
+LossSettings = Annotated[Union[NoLoss, BernoulliLoss, GilbertElliottLoss], Field(discriminator="model")]
+
+
+class SharedMedium(BaseModel):
+    """All nodes share one half-duplex channel (Wi-Fi): one transmission at a time.
+
+    Every packet of every node occupies the medium for its airtime,
+    ``wire_bits / capacity + airtime_overhead_us``. With ``multicast: false`` (as the
+    DDS configuration of this project: unicast to each reader) a sample is sent once
+    per receiver; with ``multicast: true`` once for all.
+    """
+
+    model_config = _STRICT
+    capacity_kbps: float = Field(gt=0.0, description="channel capacity in kbit/s (1 kbit = 1000 bit)")
+    airtime_overhead_us: float = Field(0.0, ge=0.0, description="fixed airtime per packet in µs")
+    multicast: bool = Field(False, description="one transmission per sample for all receivers")
+
+
+Topic = Literal["pose", "candidate", "input"]
 
 
 class NetworkProfile(BaseModel):
     """How the emulated network treats every message (ideal: lossless, no delay)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = _STRICT
     name: str = Field("ideal", description="profile name, for reports")
+    delay_ms: float = Field(0.0, ge=0.0, description="fixed one-way delay of every packet in ms")
+    jitter_ms: float = Field(0.0, ge=0.0, description="jitter in ms (half-width if uniform, std if normal)")
+    jitter_distribution: Literal["uniform", "normal"] = "uniform"
+    reorder: bool = Field(
+        False, description="let jitter reorder packets of one link (false: each link stays FIFO)"
+    )
+    loss: LossSettings = NoLoss()
+    bandwidth_kbps: Optional[float] = Field(
+        None, gt=0.0, description="per-link capacity in kbit/s (None: unlimited)"
+    )
+    queue_packets: Optional[int] = Field(
+        None, ge=1, description="packets that may wait for the link/medium; more are dropped (None: unlimited)"
+    )
+    shared_medium: Optional[SharedMedium] = Field(
+        None, description="one shared half-duplex channel instead of per-link bandwidth"
+    )
+    mac_overhead_bytes: int = Field(0, ge=0, description="link-layer bytes added to every packet")
+    topics: tuple[Topic, ...] = Field(
+        ("pose", "candidate", "input"), description="data topics the emulation applies to"
+    )
+    timebase: Literal["source", "arrival"] = Field(
+        "source",
+        description="delays count from the sender's source timestamp (same-clock hosts) "
+        "or from the arrival at the receiver (hosts without synchronised clocks)",
+    )
+
+    @model_validator(mode="after")
+    def _one_capacity(self) -> "NetworkProfile":
+        if self.shared_medium is not None and self.bandwidth_kbps is not None:
+            raise ValueError("give either bandwidth_kbps (per link) or shared_medium, not both")
+        return self
+
+    @property
+    def is_ideal(self) -> bool:
+        """Nothing is delayed, lost or rate-limited."""
+        return (self.delay_ms == 0.0 and self.jitter_ms == 0.0 and self.loss.mean_rate == 0.0
+                and self.bandwidth_kbps is None and self.shared_medium is None)

@@ -1,0 +1,210 @@
+"""The DDS engine: the simulator, N agents and a recorder as separate processes.
+
+:func:`run_dds` is the launcher behind ``dmpc run`` with ``engine: dds``:
+
+1. leases a DDS domain id no other run on this host uses, makes a run id (the
+   DDS partition) and writes the resolved scenario for the children;
+2. builds the compiled cost once (the agents then only load it);
+3. starts ``dmpc record``, ``dmpc agent --robot i`` (i = 0..N-1) and ``dmpc sim``
+   as child processes (their own session, so a terminal Ctrl-C reaches only the
+   launcher; they die with it if it is killed: PR_SET_PDEATHSIG), each logging to
+   ``logs/<name>.log`` of the run directory;
+4. supervises them: progress from the simulator's PROGRESS commands, readiness
+   from the ready topic; if a child fails, the whole run times out, or Ctrl-C,
+   it publishes STOP (everyone reports and exits), waits ``grace_s``, then
+   SIGTERM, then SIGKILL — no orphans, every wait bounded;
+5. assembles one :class:`cosim.record.RunRecord` from the processes' final reports
+   (received over DDS), with the recorder's sample files and the logs.
+"""
+
+from __future__ import annotations
+
+import atexit
+import ctypes
+import os
+import secrets
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Callable, Optional
+
+from cosim.commands.dds_options import READY_TIMEOUT_S
+from cosim.config import Scenario, dump_scenario
+from cosim.record import RunRecord
+from cosim.recorder import assemble_record, samples_file
+from netem.dds import AGENT, RECORDER, SIM, LauncherNode, Roster, clock
+from netem.ddsconfig import DdsNetwork, DomainLease
+from netem.messages import CommandKind, ReadyState
+
+Progress = Callable[[int], None]
+_PR_SET_PDEATHSIG = 1
+
+
+def _die_with_parent() -> None:  # runs in the child between fork and exec
+    try:
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except OSError:  # pragma: no cover - not Linux
+        pass
+
+
+class _Child:
+    def __init__(self, name: str, argv: list[str], log: Path, env: dict):
+        self.name = name
+        self.log = log
+        self._fh = log.open("wb")
+        self.proc = subprocess.Popen(argv, stdout=self._fh, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL,
+                                     env=env, start_new_session=True, preexec_fn=_die_with_parent)
+
+    def poll(self) -> Optional[int]:
+        return self.proc.poll()
+
+    def tail(self, lines: int = 8) -> str:
+        try:
+            text = self.log.read_text(errors="replace").strip().splitlines()
+        except OSError:
+            return ""
+        return " | ".join(text[-lines:])
+
+    def signal(self, sig: int) -> None:
+        if self.proc.poll() is None:
+            try:
+                self.proc.send_signal(sig)
+            except ProcessLookupError:  # pragma: no cover - just exited
+                pass
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+def _prebuild_cost(s: Scenario) -> None:
+    from agents.costfn import build_library
+
+    c = s.controller
+    build_library(s.n, c.horizon, c.dt, c.cost_variant)
+
+
+def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Optional[int] = None,
+            ready_timeout_s: float = READY_TIMEOUT_S, timeout_s: Optional[float] = None,
+            grace_s: float = 5.0, python: str = sys.executable) -> RunRecord:
+    """Run scenario ``s`` as separate processes over DDS on loopback; a failure sets ``record.error``."""
+    timeout_s = timeout_s if timeout_s is not None else 3.0 * s.duration_s + 60.0
+    roster = Roster(s.n, recorders=1)
+    work = Path(tempfile.mkdtemp(prefix=f"dmpc-dds-{s.name}-"))
+    atexit.register(shutil.rmtree, work, ignore_errors=True)
+    (work / "logs").mkdir()
+    (work / "samples").mkdir()
+    cfg = work / "config.yaml"
+    cfg.write_text(dump_scenario(s))
+    _prebuild_cost(s)
+    run_id = secrets.token_hex(6)
+    children: list[_Child] = []
+    failure: Optional[str] = None
+    t0 = clock()
+    with DomainLease(domain_id) as lease:
+        network = DdsNetwork.loopback(roster.agents + 2 + roster.recorders + 4)
+        node = LauncherNode(roster, domain_id=lease.domain_id, run_id=run_id, network=network)
+        common = ["--domain", str(lease.domain_id), "--run-id", run_id, "--ready-timeout", f"{ready_timeout_s:g}",
+                  "--timeout", f"{timeout_s:g}"]
+        env = dict(os.environ, PYTHONUNBUFFERED="1")
+        cli = [python, "-m", "cosim.cli"]
+        try:
+            t_launch = clock()
+            children.append(_Child("recorder", cli + ["record", str(cfg), "--samples-dir", str(work / "samples")]
+                                   + common, work / "logs" / "recorder.log", env))
+            for i in range(s.n):
+                children.append(_Child(f"agent{i}", cli + ["agent", str(cfg), "--robot", str(i)] + common,
+                                       work / "logs" / f"agent{i}.log", env))
+            children.append(_Child("sim", cli + ["sim", str(cfg)] + common, work / "logs" / "sim.log", env))
+            failure = _supervise(node, children, s, progress, t_launch, timeout_s, grace_s)
+        except KeyboardInterrupt:
+            failure = "interrupted"
+            node.command(CommandKind.STOP, -1, "interrupted (Ctrl-C at the launcher)")
+            _wait_all(node, children, min(grace_s, 3.0))
+        finally:
+            _stop_all(children)
+            node.sleep(0.1)  # reports written just before a child exited
+            peers = [(SIM, 0)] + [(AGENT, i) for i in range(s.n)] + [(RECORDER, 0)]
+            seen = [node.peer_seen_at.get(p) for p in peers]
+            ready_s = (max(seen) - t_launch) if all(x is not None for x in seen) else None
+            reports = dict(node.reports)
+            node.close()
+            for ch in children:
+                ch.close()
+    rec = assemble_record(s, reports, error=failure)
+    recorder = reports.get((RECORDER, 0), {})
+    rec.extra["recorder"] = recorder.get("recorder")
+    sim = reports.get((SIM, 0), {})
+    rec.extra["dds"] = {
+        "domain_id": lease.domain_id,
+        "run_id": run_id,
+        "network": s.network.name,
+        "pacing": s.pacing,
+        "launch_to_ready_s": ready_s,
+        "total_wall_time_s": clock() - t0,
+        "exit_codes": {ch.name: ch.poll() for ch in children},
+        "input_misses": sim.get("input_misses"),
+        "late_inputs": sim.get("late_inputs"),
+        "pose_resends": sim.get("pose_resends"),
+        "sim_netem": sim.get("netem"),
+    }
+    rec.files = {name: work / "samples" / name for name in (samples_file(t) for t in ("pose", "candidate", "input"))
+                 if (work / "samples" / name).exists()}
+    rec.files["logs"] = work / "logs"
+    return rec
+
+
+def _supervise(node: LauncherNode, children: list[_Child], s: Scenario, progress: Optional[Progress],
+               t_launch: float, timeout_s: float, grace_s: float) -> Optional[str]:
+    """Watch the children until all exited; returns the failure (None if the run went through)."""
+    failure: Optional[str] = None
+    stop_deadline: Optional[float] = None
+    shown = -1
+    while True:
+        node.sleep(0.05)
+        if progress is not None and node.progress_k > shown:
+            shown = node.progress_k
+            progress(shown)
+        codes = {ch.name: ch.poll() for ch in children}
+        if all(c is not None for c in codes.values()):
+            return failure
+        now = clock()
+        if failure is None:
+            bad = [ch for ch in children if codes[ch.name] not in (None, 0)]
+            failed_peers = [f"{r}{i if r != SIM else ''}: {rd.detail}" for (r, i), rd in node.peer_states.items()
+                            if rd.state == ReadyState.FAILED]
+            if bad:
+                ch = bad[0]
+                failure = f"{ch.name} exited with code {codes[ch.name]}: {ch.tail()}"
+            elif failed_peers:
+                failure = f"failed: {failed_peers[0]}"
+            elif now - t_launch > timeout_s:
+                failure = f"the run did not end within {timeout_s:g} s"
+            if failure is not None:
+                node.command(CommandKind.STOP, -1, failure)
+                stop_deadline = now + grace_s
+        elif stop_deadline is not None and now > stop_deadline:
+            return failure
+
+
+def _wait_all(node: LauncherNode, children: list[_Child], seconds: float) -> None:
+    end = clock() + seconds
+    while clock() < end and any(ch.poll() is None for ch in children):
+        node.sleep(0.05)
+
+
+def _stop_all(children: list[_Child]) -> None:
+    """SIGTERM whoever is still running, then SIGKILL after 2 s; reap everyone."""
+    alive = [ch for ch in children if ch.poll() is None]
+    for ch in alive:
+        ch.signal(signal.SIGTERM)
+    end = time.monotonic() + 2.0
+    for ch in alive:
+        try:
+            ch.proc.wait(max(0.01, end - time.monotonic()))
+        except subprocess.TimeoutExpired:
+            ch.signal(signal.SIGKILL)
+            ch.proc.wait(5.0)

@@ -1,0 +1,169 @@
+"""The recorder: every pose, candidate and input sample with its receive time, to parquet.
+
+The recorder is an observer outside the emulated network (it sees every sample
+as sent, like the paper's C++ recorder listening on LCM "as reliably as
+possible"): reliable, KeepAll readers. Per data topic it writes one parquet file
+(``samples_<topic>.parquet``) with the sample's fields, its source (send) and
+receive times in ns since the epoch and its serialized payload size; a
+candidate's code is kept as raw bytes.
+
+At the end it compares what it got with what each sender says it published
+(the senders' final reports): ``summary["missed"]`` lists every sender whose
+samples it did not all see, by count and by gaps in their sequence numbers.
+
+:func:`assemble_record` turns the processes' final reports into one
+:class:`cosim.record.RunRecord` (used by the launcher and by a stand-alone
+``dmpc record``, which can then write the run directory on its own machine).
+"""
+
+from __future__ import annotations
+
+from collections import defaultdict
+from pathlib import Path
+from typing import Any, Optional
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+#: columns per topic: (name, arrow type, how to get it from (msg, info, size, recv_ns))
+_COMMON = [
+    ("recv_ns", pa.int64(), lambda m, i, s, r: r),
+    ("src_ns", pa.int64(), lambda m, i, s, r: i.source_timestamp),
+    ("payload_bytes", pa.int32(), lambda m, i, s, r: s),
+    ("seq", pa.int64(), lambda m, i, s, r: m.seq),
+    ("k", pa.int32(), lambda m, i, s, r: m.k),
+]
+COLUMNS = {
+    "pose": _COMMON + [
+        ("robot", pa.int32(), lambda m, i, s, r: m.robot),
+        ("x", pa.float64(), lambda m, i, s, r: m.x),
+        ("y", pa.float64(), lambda m, i, s, r: m.y),
+        ("theta", pa.float64(), lambda m, i, s, r: m.theta),
+    ],
+    "candidate": _COMMON + [
+        ("sender", pa.int32(), lambda m, i, s, r: m.sender),
+        ("p", pa.int32(), lambda m, i, s, r: m.p),
+        ("codec", pa.string(), lambda m, i, s, r: m.codec),
+        ("code", pa.binary(), lambda m, i, s, r: bytes(m.code)),
+    ],
+    "input": _COMMON + [
+        ("robot", pa.int32(), lambda m, i, s, r: m.robot),
+        ("v", pa.float64(), lambda m, i, s, r: m.v),
+        ("omega", pa.float64(), lambda m, i, s, r: m.omega),
+        ("cost", pa.float64(), lambda m, i, s, r: m.cost),
+    ],
+}
+#: who sent a sample of each topic (the report key of the sender)
+SENDER = {
+    "pose": lambda m: ("sim", 0),
+    "candidate": lambda m: ("agent", m.sender),
+    "input": lambda m: ("agent", m.robot),
+}
+
+
+def samples_file(topic: str) -> str:
+    return f"samples_{topic}.parquet"
+
+
+class Recording:
+    """Columns of every topic in memory, flushed to one parquet file per topic in batches."""
+
+    def __init__(self, out_dir: Path, batch_rows: int = 20000):
+        self.out_dir = Path(out_dir)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.batch_rows = batch_rows
+        self._cols = {t: {name: [] for name, _, _ in cols} for t, cols in COLUMNS.items()}
+        self._writers: dict[str, pq.ParquetWriter] = {}
+        self.received: dict[str, dict[tuple[str, int], int]] = {t: defaultdict(int) for t in COLUMNS}
+        self._seqs: dict[str, dict[tuple[str, int], set]] = {t: defaultdict(set) for t in COLUMNS}
+
+    def add(self, topic: str, msg: Any, info: Any, size: int, recv_ns: int) -> None:
+        cols = self._cols[topic]
+        for name, _, get in COLUMNS[topic]:
+            cols[name].append(get(msg, info, size, recv_ns))
+        sender = SENDER[topic](msg)
+        self.received[topic][sender] += 1
+        self._seqs[topic][sender].add(msg.seq)
+        if len(cols["k"]) >= self.batch_rows:
+            self._flush(topic)
+
+    def _schema(self, topic: str) -> pa.Schema:
+        return pa.schema([(name, typ) for name, typ, _ in COLUMNS[topic]])
+
+    def _flush(self, topic: str) -> None:
+        cols = self._cols[topic]
+        table = pa.table({name: pa.array(cols[name], type=typ) for name, typ, _ in COLUMNS[topic]})
+        w = self._writers.get(topic)
+        if w is None:
+            w = self._writers[topic] = pq.ParquetWriter(self.out_dir / samples_file(topic), self._schema(topic))
+        w.write_table(table)
+        for v in cols.values():
+            v.clear()
+
+    def close(self) -> dict[str, Path]:
+        """Write what is left; returns file name -> path of every topic's file."""
+        out = {}
+        for topic in COLUMNS:
+            self._flush(topic)
+            self._writers.pop(topic).close()
+            out[samples_file(topic)] = self.out_dir / samples_file(topic)
+        return out
+
+    def summary(self, reports: dict[tuple[str, int], dict]) -> dict:
+        """Per topic and sender: received, published (the sender's count), gaps; and ``missed``."""
+        out: dict[str, Any] = {"topics": {}, "missed": []}
+        for topic in COLUMNS:
+            per: dict[str, dict] = {}
+            senders = set(self.received[topic])
+            senders |= {key for key, rep in reports.items() if topic in rep.get("published", {})}
+            for key in sorted(senders):
+                got = self.received[topic].get(key, 0)
+                seqs = self._seqs[topic].get(key, set())
+                published = reports.get(key, {}).get("published", {}).get(topic)
+                gaps = (max(seqs) + 1 - len(seqs)) if seqs else 0
+                entry = {"received": got, "published": published, "seq_gaps": gaps}
+                per[f"{key[0]}{key[1] if key[0] != 'sim' else ''}"] = entry
+                short = (published is not None and got < published) or gaps > 0
+                if short:
+                    out["missed"].append({"topic": topic, "sender": f"{key[0]} {key[1]}", **entry})
+            out["topics"][topic] = per
+        out["complete_capture"] = not out["missed"]
+        return out
+
+
+def assemble_record(s, reports: dict[tuple[str, int], dict], error: Optional[str] = None):
+    """One :class:`cosim.record.RunRecord` from the final reports of the simulator and agents."""
+    from cosim.record import RunRecord
+
+    rec = RunRecord.empty(s)
+    sim = reports.get(("sim", 0))
+    errors = [error] if error else []
+    if sim is None:
+        errors.append("no report from the simulator")
+    else:
+        kk = int(sim["steps_done"])
+        if kk:
+            rec.poses[: kk + 1] = np.array(sim["poses"], dtype=float).reshape(kk + 1, s.n, 3)
+            rec.inputs[:kk] = np.array(sim["inputs"], dtype=float).reshape(kk, s.n, 2)
+            rec.costs[:kk] = np.array(sim["costs"], dtype=float).reshape(kk, s.n)
+        elif sim.get("poses"):
+            rec.poses[0] = np.array(sim["poses"][0], dtype=float)
+        rec.steps_done = kk
+        rec.wall_time_s = float(sim.get("wall_time_s", 0.0))
+        if sim.get("error"):
+            errors.append(f"simulator: {sim['error']}")
+    agents = []
+    for i in range(s.n):
+        rep = reports.get(("agent", i))
+        if rep is None:
+            errors.append(f"no report from agent {i}")
+            continue
+        agents.append(rep)
+        if rep.get("error"):
+            errors.append(f"agent {i}: {rep['error']}")
+        rec.payload_bytes_per_message = rep.get("payload_bytes", rec.payload_bytes_per_message)
+    rec.agent_stats = agents
+    if errors:
+        rec.error = "; ".join(dict.fromkeys(errors))
+    return rec

@@ -1,0 +1,339 @@
+"""The emulated network: pure, clock-agnostic link models (what kernel netem would do).
+
+Given a packet's send time and size, a link answers with its delivery time or a
+drop; it never reads a clock itself, so the same objects run on wall clock (the
+DDS transport, :mod:`netem.dds`) and on the virtual clocks of the in-memory bus
+(:mod:`netem.bus`). Per packet, in this order:
+
+1. capacity: a FIFO server, either the link's own (``bandwidth_kbps``) or the
+   shared half-duplex medium (``shared_medium``) that every transmission of every
+   node occupies; a packet that finds ``queue_packets`` others waiting is dropped
+   (tail drop, like a full interface queue);
+2. loss: Bernoulli or Gilbert-Elliott, drawn per link (a loss hits one receiver);
+   a lost packet has still used the capacity;
+3. delay: fixed delay plus jitter (uniform ±jitter or normal), each link FIFO
+   unless ``reorder`` (a later packet is never delivered before an earlier one).
+
+Sizes are on-wire: :func:`wire_bytes` adds the measured RTPS (+heartbeat when
+reliable), UDP and IPv4 headers and the profile's link-layer overhead to every
+packet; payloads above one RTPS fragment travel in several packets.
+
+Every random draw comes from a generator seeded by (scenario seed, topic, sender,
+receiver), so a run is reproducible and links are independent.
+"""
+
+from __future__ import annotations
+
+import math
+import random
+import zlib
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+
+from netem.settings import BernoulliLoss, GilbertElliottLoss, NetworkProfile, SharedMedium
+
+#: measured per-sample overheads on the wire (DESIGN.md)
+RTPS_BYTES = 56
+HEARTBEAT_BYTES = 32  # piggy-backed on reliable data
+UDP_BYTES = 8
+IPV4_BYTES = 20
+#: Cyclone's default RTPS fragment size: a larger payload is sent as several packets
+FRAGMENT_BYTES = 1344
+
+
+def packets_of(payload_bytes: int) -> int:
+    """Number of packets a serialized payload of this size travels in."""
+    return max(1, math.ceil(payload_bytes / FRAGMENT_BYTES))
+
+
+def wire_bytes(payload_bytes: int, reliable: bool = True, mac_overhead_bytes: int = 0) -> int:
+    """On-wire size of one sample: payload plus per-packet RTPS/UDP/IP/link-layer headers."""
+    per_packet = RTPS_BYTES + (HEARTBEAT_BYTES if reliable else 0) + UDP_BYTES + IPV4_BYTES
+    return payload_bytes + packets_of(payload_bytes) * (per_packet + mac_overhead_bytes)
+
+
+def derive_seed(seed: int, *labels: str) -> int:
+    """A 64-bit seed for one random stream, from the scenario seed and stream labels."""
+    words = [int(seed) & 0xFFFFFFFF, (int(seed) >> 32) & 0xFFFFFFFF]
+    words += [zlib.crc32(label.encode()) for label in labels]
+    return int(np.random.SeedSequence(words).generate_state(1, np.uint64)[0])
+
+
+# -- loss -----------------------------------------------------------------------------------------
+class Loss:
+    """Loss process of one link: ``lost()`` is drawn once per packet."""
+
+    def lost(self) -> bool:
+        return False
+
+
+class Bernoulli(Loss):
+    def __init__(self, rate: float, rng: random.Random):
+        self.rate, self.rng = rate, rng
+
+    def lost(self) -> bool:
+        return self.rng.random() < self.rate
+
+
+class GilbertElliott(Loss):
+    """Two-state Markov chain; starts in its stationary distribution."""
+
+    def __init__(self, s: GilbertElliottLoss, rng: random.Random):
+        self.s, self.rng = s, rng
+        self.bad = rng.random() < s.bad_fraction
+
+    def lost(self) -> bool:
+        s, r = self.s, self.rng
+        self.bad = (r.random() >= s.p_bad_good) if self.bad else (r.random() < s.p_good_bad)
+        return r.random() < (s.loss_bad if self.bad else s.loss_good)
+
+
+def make_loss(profile: NetworkProfile, rng: random.Random) -> Loss:
+    s = profile.loss
+    if isinstance(s, BernoulliLoss):
+        return Bernoulli(s.rate, rng) if s.rate > 0.0 else Loss()
+    if isinstance(s, GilbertElliottLoss):
+        return GilbertElliott(s, rng)
+    return Loss()
+
+
+# -- capacity -------------------------------------------------------------------------------------
+class Server:
+    """A FIFO transmitter of fixed rate: ``serve`` returns when each packet ends, or None (queue full).
+
+    ``queue_packets`` bounds the packets waiting (not yet started) when a new one arrives.
+    """
+
+    def __init__(self, rate_bps: float, queue_packets: Optional[int] = None, per_packet_s: float = 0.0):
+        self.rate_bps, self.queue_packets, self.per_packet_s = rate_bps, queue_packets, per_packet_s
+        self.free = -math.inf  # when the transmitter is idle again
+        self._starts: deque[float] = deque()  # start times of packets not yet started (if limited)
+
+    def airtime(self, wire: int) -> float:
+        return wire * 8.0 / self.rate_bps + self.per_packet_s
+
+    def serve(self, t: float, wire: int, copies: int = 1) -> Optional[float]:
+        """Transmit ``copies`` back-to-back packets of ``wire`` bytes offered at t; end of the first."""
+        if self.queue_packets is not None:
+            starts = self._starts
+            while starts and starts[0] <= t:
+                starts.popleft()
+            if len(starts) + copies > self.queue_packets + (0 if t < self.free else 1):
+                return None
+        air = self.airtime(wire)
+        start = max(t, self.free)
+        self.free = start + copies * air
+        if self.queue_packets is not None:
+            for c in range(copies):
+                if start + c * air > t:
+                    self._starts.append(start + c * air)
+        return start + air
+
+
+# -- one link -------------------------------------------------------------------------------------
+@dataclass
+class LinkStats:
+    """What one link (or a set of links) did."""
+
+    packets: int = 0
+    delivered: int = 0
+    lost: int = 0
+    queue_dropped: int = 0
+    wire_bytes: int = 0
+    latency_sum_s: float = 0.0
+
+    def add(self, other: "LinkStats") -> None:
+        for f in ("packets", "delivered", "lost", "queue_dropped", "wire_bytes", "latency_sum_s"):
+            setattr(self, f, getattr(self, f) + getattr(other, f))
+
+    def as_dict(self) -> dict:
+        return {
+            "packets": self.packets,
+            "delivered": self.delivered,
+            "lost": self.lost,
+            "queue_dropped": self.queue_dropped,
+            "wire_bytes": self.wire_bytes,
+            "mean_latency_ms": 1e3 * self.latency_sum_s / self.delivered if self.delivered else None,
+            "delivered_fraction": self.delivered / self.packets if self.packets else None,
+        }
+
+
+class Link:
+    """Sender -> receiver link of one topic (capacity unless shared, loss, delay, jitter)."""
+
+    def __init__(self, profile: NetworkProfile, seed: int, topic: str, src: str, dst: str):
+        self.profile = profile
+        self.loss = make_loss(profile, random.Random(derive_seed(seed, "loss", topic, src, dst)))
+        self._jitter_rng = random.Random(derive_seed(seed, "jitter", topic, src, dst))
+        self.delay_s = profile.delay_ms / 1e3
+        self.jitter_s = profile.jitter_ms / 1e3
+        self.server = (Server(profile.bandwidth_kbps * 1e3, profile.queue_packets)
+                       if profile.bandwidth_kbps is not None else None)
+        self.reliable = True
+        self.last = -math.inf
+        self.stats = LinkStats()
+        # nothing to emulate but the bookkeeping (ideal profile): the cheap path of transmit
+        self._pass = (self.server is None and type(self.loss) is Loss and self.delay_s == 0.0
+                      and self.jitter_s == 0.0)
+
+    def _jitter(self) -> float:
+        if self.jitter_s == 0.0:
+            return 0.0
+        if self.profile.jitter_distribution == "normal":
+            return self._jitter_rng.gauss(0.0, self.jitter_s)
+        return self._jitter_rng.uniform(-self.jitter_s, self.jitter_s)
+
+    def transmit(self, t_send: float, wire: int, t_sent: Optional[float] = None) -> Optional[float]:
+        """Delivery time of a packet of ``wire`` bytes sent at t_send, or None if dropped.
+
+        ``t_sent``: when its transmission ended on a shared medium (computed by the
+        caller, :class:`Medium`); None means this link's own capacity (or none).
+        """
+        st = self.stats
+        st.packets += 1
+        st.wire_bytes += wire
+        if self._pass and t_sent is None:
+            st.delivered += 1
+            t = t_send if t_send > self.last else self.last
+            self.last = t
+            st.latency_sum_s += t - t_send
+            return t
+        if t_sent is None:
+            t_sent = t_send
+            if self.server is not None:
+                end = self.server.serve(t_send, wire)
+                if end is None:
+                    st.queue_dropped += 1
+                    return None
+                t_sent = end
+        if self.loss.lost():
+            st.lost += 1
+            return None
+        t = max(t_send, t_sent + self.delay_s + self._jitter())
+        if not self.profile.reorder:
+            t = max(t, self.last)
+            self.last = t
+        st.delivered += 1
+        st.latency_sum_s += t - t_send
+        return t
+
+
+class Medium:
+    """The shared half-duplex channel: every transmission of every node takes its airtime."""
+
+    def __init__(self, s: SharedMedium, queue_packets: Optional[int]):
+        self.s = s
+        self.server = Server(s.capacity_kbps * 1e3, queue_packets, s.airtime_overhead_us * 1e-6)
+        self.samples = 0
+        self.dropped = 0
+
+    def occupy(self, t_send: float, wire: int, receivers: int) -> Optional[Callable[[int], float]]:
+        """Put one sample for ``receivers`` nodes on the air; returns rank -> end of that copy."""
+        copies = 1 if self.s.multicast else max(1, receivers)
+        self.samples += 1
+        first_end = self.server.serve(t_send, wire, copies)
+        if first_end is None:
+            self.dropped += 1
+            return None
+        if self.s.multicast:
+            return lambda rank: first_end
+        air = self.server.airtime(wire)
+        return lambda rank: first_end + rank * air
+
+
+# -- the links of one receiving node ---------------------------------------------------------------
+#: (topic, sender) -> receivers of that sample, in a fixed order (the unicast copy order)
+Topology = Callable[[str, str], Sequence[str]]
+
+
+@dataclass
+class NodeEmulator:
+    """The emulated links *into* one node, plus (shared mode) its picture of the medium.
+
+    ``receive`` for a sample addressed to this node; ``overhear`` for a sample it
+    sees only because it occupies the shared medium; ``send`` for its own
+    transmissions (they occupy the medium too). Without a shared medium only
+    ``receive`` does anything.
+
+    On DDS every process keeps its own picture of the medium, built from every
+    sample it sees (it subscribes to the others' traffic for that), in the order
+    the samples reach it: samples sent within a fraction of a millisecond of each
+    other may be served in a slightly different order at different receivers. The
+    recorder is an observer, not a node of the emulated network (its copies take no
+    airtime). On the in-memory bus there is one medium for all, exactly.
+    """
+
+    profile: NetworkProfile
+    seed: int
+    node: str
+    topology: Optional[Topology] = None
+    medium: Optional[Medium] = None
+    links: dict[tuple[str, str], Link] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        if self.profile.shared_medium is not None and self.medium is None:
+            self.medium = Medium(self.profile.shared_medium, self.profile.queue_packets)
+        if self.medium is not None and self.topology is None:
+            raise ValueError("a shared medium needs the topology (who receives each topic)")
+        self._mac = self.profile.mac_overhead_bytes
+        self._per_packet = wire_bytes(0, True, self._mac)  # headers of one packet
+        self.applies = frozenset(self.profile.topics)
+        self._by_topic: dict[str, dict[str, Link]] = {}
+
+    def wire(self, payload_bytes: int) -> int:
+        if payload_bytes <= FRAGMENT_BYTES:
+            return payload_bytes + self._per_packet
+        return wire_bytes(payload_bytes, True, self._mac)
+
+    def link(self, topic: str, src: str) -> Link:
+        links = self._by_topic.get(topic)
+        if links is None:
+            links = self._by_topic[topic] = {}
+        ln = links.get(src)
+        if ln is None:
+            ln = links[src] = self.links[(topic, src)] = Link(self.profile, self.seed, topic, src, self.node)
+        return ln
+
+    def receive(self, topic: str, src: str, t_send: float, payload_bytes: int) -> Optional[float]:
+        """Delivery time at this node of a sample ``src`` sent at t_send, or None if dropped."""
+        if topic not in self.applies:
+            return t_send
+        if self.medium is None:  # the common case, kept short: it runs for every sample
+            links = self._by_topic.get(topic)
+            ln = links.get(src) if links is not None else None
+            if ln is None:
+                ln = self.link(topic, src)
+            return ln.transmit(t_send, payload_bytes + self._per_packet if payload_bytes <= FRAGMENT_BYTES
+                               else self.wire(payload_bytes))
+        wire = self.wire(payload_bytes)
+        receivers = list(self.topology(topic, src))
+        slot = self.medium.occupy(t_send, wire, len(receivers))
+        ln = self.link(topic, src)
+        if slot is None:  # the sender's queue for the medium was full
+            ln.stats.packets += 1
+            ln.stats.wire_bytes += wire
+            ln.stats.queue_dropped += 1
+            return None
+        return ln.transmit(t_send, wire, slot(receivers.index(self.node) if self.node in receivers else 0))
+
+    def overhear(self, topic: str, src: str, t_send: float, payload_bytes: int) -> None:
+        if self.medium is not None and topic in self.applies:
+            self.medium.occupy(t_send, self.wire(payload_bytes), len(self.topology(topic, src)))
+
+    def send(self, topic: str, t_send: float, payload_bytes: int) -> None:
+        self.overhear(topic, self.node, t_send, payload_bytes)
+
+    def stats(self) -> dict:
+        """Per topic: totals over the links into this node (plus the medium's view)."""
+        out: dict[str, dict] = {}
+        per_topic: dict[str, LinkStats] = {}
+        for (topic, _src), ln in sorted(self.links.items()):
+            per_topic.setdefault(topic, LinkStats()).add(ln.stats)
+        for topic, st in per_topic.items():
+            out[topic] = st.as_dict()
+        if self.medium is not None:
+            out["medium"] = {"samples": self.medium.samples, "dropped": self.medium.dropped}
+        return out

@@ -1,0 +1,202 @@
+"""Whole runs on the ``dds`` engine: separate processes, real DDS on loopback, the netem layer.
+
+Standards of issue 4: lossless lock-step reproduces ``inproc`` to 1e-12 with a
+received fraction of 1.0; under seeded 10 % Bernoulli loss with ``no-wait`` the
+paper example converges and the received fraction matches the profile within
+±2 points; a failing process or Ctrl-C stops every process (no orphans); the
+process commands work on their own (as on separate machines); realtime pacing
+keeps one δt of wall clock per step. Each test leases its own domain id.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from cosim.config import dump_scenario, validate_scenario
+from cosim.engines.dds import run_dds
+from cosim.engines.inproc import run_inproc
+from cosim.recorder import samples_file
+from cosim.runner import run_scenario
+from netem.ddsconfig import DomainLease
+from tests.conftest import SCENARIOS, scenario_doc
+
+pytestmark = [pytest.mark.dds, pytest.mark.slow]
+
+EXACT = {"model": "exact_unicycle"}
+
+
+def paper(**changes):
+    return validate_scenario(scenario_doc("paper_example_n2", plant=EXACT, **changes))
+
+
+def processes_of(run_id: str) -> list[int]:
+    """Pids of live processes whose command line names this run (children of a launcher)."""
+    pids = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            cmd = (d / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if run_id.encode() in cmd:
+            try:
+                if (d / "stat").read_text().split(")")[-1].split()[0] != "Z":
+                    pids.append(int(d.name))
+            except OSError:
+                pass
+    return pids
+
+
+def test_lossless_lockstep_dds_reproduces_inproc(tmp_path):
+    s_in = paper()
+    s_dds = paper(engine="dds")
+    ref = run_inproc(s_in)
+    rec, out = run_scenario(s_dds, tmp_path / "run", progress=False)
+    assert rec.complete, rec.error
+    assert rec.steps_done == ref.steps_done == 800
+    for a, b in ((rec.poses, ref.poses), (rec.inputs, ref.inputs), (rec.costs, ref.costs)):
+        assert np.max(np.abs(a - b)) <= 1e-12
+    sm = json.loads((out / "summary.json").read_text())
+    assert sm["engine"] == "dds" and sm["received_fraction"] == 1.0
+    assert sm["final_cost"] <= 1e-15
+    for a in sm["agents"]:
+        assert a["received_fraction"] == 1.0 and a["deadline_misses"] == 0 and a["wall_time_s"] > 0
+    # the recorder saw every sample the senders say they published
+    rs = sm["recorder"]
+    assert rs["complete_capture"] and not rs["missed"]
+    a0 = sm["agents"][0]  # a wait-policy re-send (a slow peer on a busy host) is published too
+    assert rs["topics"]["candidate"]["agent0"]["received"] == a0["sent"] + a0["resends"] == a0["published"]["candidate"]
+    assert rs["topics"]["pose"]["sim"]["received"] == rs["topics"]["pose"]["sim"]["published"] == 2 * 801
+    cand = pd.read_parquet(out / samples_file("candidate"))
+    assert len(cand) == sum(a["published"]["candidate"] for a in sm["agents"]) >= 4800
+    assert set(cand["codec"]) == {"identity/float64"}
+    # a recorded candidate is the agent's message: decode one and find it in the trajectory
+    first = cand[(cand.sender == 0) & (cand.k == 0) & (cand.p == 2)].iloc[0]
+    assert np.frombuffer(first["code"], dtype=np.float64).shape == (40,)
+    assert (cand.recv_ns >= cand.src_ns).all()
+    inputs = pd.read_parquet(out / samples_file("input"))
+    u0 = inputs[(inputs.robot == 0)].sort_values("k")[["v", "omega"]].to_numpy()
+    assert np.array_equal(u0, rec.inputs[:, 0])
+    assert (out / "logs" / "agent1.log").is_file()
+    assert sm["dds"]["launch_to_ready_s"] < 20 and all(c == 0 for c in sm["dds"]["exit_codes"].values())
+
+
+def test_ten_percent_loss_no_wait_converges_and_receives_ninety_percent():
+    s = paper(engine="dds", network="bernoulli_10", policy={"name": "no-wait"}, duration_s=100)
+    rec = run_dds(s)
+    sm = rec.summary()
+    assert rec.complete, rec.error
+    assert sm["final_cost"] <= 1e-10
+    assert abs(sm["received_fraction"] - (1 - s.network.loss.mean_rate)) <= 0.02
+    agents = sm["agents"]
+    assert sum(a["deadline_misses"] for a in agents) > 0
+    assert sum(a["newer_used"] for a in agents) > 0  # paper 5.3: a newer message is used
+    # the links really dropped about 10 % of the candidates
+    lost = sum(a["netem"]["candidate"]["lost"] for a in agents)
+    packets = sum(a["netem"]["candidate"]["packets"] for a in agents)
+    assert abs(lost / packets - 0.1) <= 0.02
+    assert sm["recorder"]["complete_capture"]
+
+
+def test_waiting_over_a_congested_shared_medium_does_not_deadlock():
+    """A lost last candidate of a step: its sender must re-send it while it waits for the poses."""
+    s = paper(engine="dds", network="congested_wifi", policy={"name": "wait"}, duration_s=40)
+    rec = run_dds(s)
+    sm = rec.summary()
+    assert rec.complete, rec.error
+    assert sm["final_cost"] <= 1e-10
+    agents = sm["agents"]
+    assert all(a["candidate_resends"] > 0 for a in agents) and sum(a["resends"] for a in agents) > 0
+    assert 0.9 <= sm["received_fraction"] < 1.0
+    # every node accounted the shared medium: all samples of the run went over it
+    assert all(a["netem"]["medium"]["samples"] > 0 for a in agents)
+
+
+def test_a_failing_process_stops_all_of_them(tmp_path):
+    wrapper = tmp_path / "python"
+    wrapper.write_text(f"""#!/bin/sh
+case "$*" in *"--robot 1 "*) echo "simulated crash of agent 1"; exit 3;; esac
+exec {sys.executable} "$@"
+""")
+    wrapper.chmod(0o755)
+    t0 = time.monotonic()
+    rec = run_dds(paper(engine="dds"), python=str(wrapper), grace_s=3.0)
+    took = time.monotonic() - t0
+    run_id = rec.extra["dds"]["run_id"]
+    assert not rec.complete
+    assert "agent1 exited with code 3" in rec.error and "simulated crash" in rec.error
+    assert all(c is not None for c in rec.extra["dds"]["exit_codes"].values())
+    assert processes_of(run_id) == []
+    assert took < 25.0
+
+
+def test_ctrl_c_stops_every_process(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "cosim.cli", "run", str(SCENARIOS / "paper_example_n2.yaml"), "--quiet",
+           "--set", "engine=dds", "--set", "plant.model=exact_unicycle", "--set", "pacing=realtime",
+           "--out", str(out)]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    time.sleep(7.0)  # started and running (realtime: 200 s to go)
+    assert proc.poll() is None
+    os.killpg(proc.pid, signal.SIGINT)  # what a terminal sends on Ctrl-C
+    try:
+        text, _ = proc.communicate(timeout=20)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 1, text
+    sm = json.loads((out / "summary.json").read_text())
+    assert sm["complete"] is False and "interrupted" in sm["error"]
+    assert sm["steps"] > 0
+    time.sleep(0.5)
+    assert processes_of(sm["dds"]["run_id"]) == []
+
+
+def test_process_commands_run_on_their_own(tmp_path):
+    """dmpc sim / agent / record started separately (as on separate machines) make one run directory."""
+    s = paper(duration_s=20)
+    cfg = tmp_path / "scenario.yaml"
+    cfg.write_text(dump_scenario(s))
+    ref = run_inproc(s)
+    out = tmp_path / "run"
+    with DomainLease(41) as lease:
+        common = ["--domain", str(lease.domain_id), "--run-id", "manual41", "--ready-timeout", "20"]
+        cli = [sys.executable, "-m", "cosim.cli"]
+        procs = [subprocess.Popen(cli + ["record", str(cfg), "--out", str(out)] + common)]
+        procs += [subprocess.Popen(cli + ["agent", str(cfg), "--robot", str(i)] + common) for i in range(2)]
+        procs.append(subprocess.Popen(cli + ["sim", str(cfg)] + common))
+        try:
+            codes = [p.wait(60) for p in procs]
+        finally:
+            for p in procs:
+                if p.poll() is None:
+                    p.kill()
+    assert codes == [0, 0, 0, 0]
+    sm = json.loads((out / "summary.json").read_text())
+    assert sm["complete"] and sm["received_fraction"] == 1.0 and sm["recorder"]["complete_capture"]
+    traj = pd.read_parquet(out / "trajectory.parquet")
+    ref_traj = ref.trajectory_frame()
+    assert np.max(np.abs(traj[["x", "y", "theta"]].to_numpy() - ref_traj[["x", "y", "theta"]].to_numpy())) <= 1e-12
+    assert (out / samples_file("pose")).is_file()
+
+
+def test_realtime_pacing_keeps_one_dt_per_step():
+    s = paper(engine="dds", pacing="realtime", duration_s=5)
+    ref = run_inproc(paper(duration_s=5))
+    rec = run_dds(s)
+    assert rec.complete, rec.error
+    assert rec.extra["dds"]["input_misses"] == 0
+    assert abs(rec.wall_time_s - 5.0) <= 0.05 * 5.0
+    # an ideal network and fast agents: the same numbers as lock-step
+    assert np.max(np.abs(rec.poses - ref.poses)) <= 1e-12

@@ -1,0 +1,203 @@
+"""The DDS transport: generated configuration, handshake, stop, and the accuracy of the
+emulated delay, bandwidth and loss measured with our own traffic across processes on loopback.
+
+Each DDS test leases its own domain id (and its own partition).
+"""
+
+from __future__ import annotations
+
+import struct
+import subprocess
+import sys
+import textwrap
+import time
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from netem.ddsconfig import DdsConfigError, DdsNetwork, DomainLease, check_domain_id
+from netem.links import wire_bytes
+from netem.settings import NetworkProfile
+
+# -- configuration (no DDS) -------------------------------------------------------------------------
+
+
+def test_loopback_configuration_is_loopback_only():
+    root = ET.fromstring(DdsNetwork.loopback(12).xml())
+    assert [e.get("name") for e in root.iter("NetworkInterface")] == ["lo"]
+    assert root.find("./Domain/General/AllowMulticast").text == "false"
+    assert [p.get("address") for p in root.iter("Peer")] == ["127.0.0.1"]
+    assert root.find("./Domain/Discovery/MaxAutoParticipantIndex").text == "11"
+    assert root.find("./Domain/Discovery/ParticipantIndex").text == "auto"
+
+
+def test_robot_configuration_lists_the_peers_on_the_named_interface():
+    net = DdsNetwork.on_interface("wlan0", ["192.168.1.10", "192.168.1.11", "robot-3.local"])
+    root = ET.fromstring(net.xml())
+    assert [e.get("name") for e in root.iter("NetworkInterface")] == ["wlan0"]
+    assert [p.get("address") for p in root.iter("Peer")] == ["192.168.1.10", "192.168.1.11", "robot-3.local"]
+    assert root.find("./Domain/General/AllowMulticast").text == "false"
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(interface='lo"/><x', peers=("127.0.0.1",)), "interface"),
+    (dict(interface="eth0", peers=()), "peer"),
+    (dict(interface="eth0", peers=("bad host!",)), "peer"),
+])
+def test_invalid_network_settings_are_refused(kwargs, match):
+    with pytest.raises(DdsConfigError, match=match):
+        DdsNetwork(**kwargs)
+
+
+def test_domain_ids_and_leases():
+    with pytest.raises(DdsConfigError, match="233"):
+        check_domain_id(233)
+    with DomainLease(97) as lease:
+        assert lease.domain_id == 97
+        with pytest.raises(DdsConfigError, match="in use"):
+            DomainLease(97)
+    DomainLease(97).release()  # free again
+    a, b = DomainLease(), DomainLease()
+    assert a.domain_id != b.domain_id and 100 <= a.domain_id <= 229
+    a.release(), b.release()
+
+
+# -- DDS in one process ------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def domain(request):
+    """A leased domain id per test (ids given by the ``domain_id`` marker-free param)."""
+    lease = DomainLease(request.param)
+    yield lease.domain_id
+    lease.release()
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize("domain", [31], indirect=True)
+def test_handshake_timeout_names_what_is_missing(domain):
+    from netem.dds import AgentTransport, HandshakeTimeout, Roster
+
+    with AgentTransport(0, Roster(2, 1), domain_id=domain, run_id="t31") as tr:
+        with pytest.raises(HandshakeTimeout, match=r"pose reader <- simulator matched 0 of 1"):
+            tr.wait_matched(0.3)
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize("domain", [32], indirect=True)
+def test_handshake_then_stop_interrupts_a_wait(domain):
+    from netem.dds import AgentTransport, Roster, RunStopped, SimTransport
+    from netem.messages import CommandKind, ReadyState
+
+    roster = Roster(2, 0)
+    sim = SimTransport(roster, domain_id=domain, run_id="t32")
+    agents = [AgentTransport(i, roster, domain_id=domain, run_id="t32") for i in range(2)]
+    # another run in the same domain (other partition) is invisible
+    stranger = AgentTransport(0, roster, domain_id=domain, run_id="other")
+    try:
+        for node in [sim] + agents:
+            node.wait_matched(5.0)
+        for a in agents:
+            a.announce(ReadyState.READY)
+        assert sim.wait_ready([("agent", 0), ("agent", 1)], 5.0) < 5.0
+        assert stranger._cand.reader.get_subscription_matched_status().current_count == 0
+        t0 = time.monotonic()
+        sim.command(CommandKind.STOP, 7, "done")
+        with pytest.raises(RunStopped, match="done"):
+            agents[1].poll_candidates(5.0)
+        assert time.monotonic() - t0 < 2.0
+    finally:
+        for node in [sim, stranger] + agents:
+            node.close()
+
+
+# -- across processes: accuracy of the layer ---------------------------------------------------------
+
+SENDER = textwrap.dedent("""
+    import struct, sys, time
+    from netem.dds import AgentTransport, Roster
+    from netem.messages import Candidate
+    domain, run_id, rate_hz, count = int(sys.argv[1]), sys.argv[2], float(sys.argv[3]), int(sys.argv[4])
+    tr = AgentTransport(0, Roster(2, 0), domain_id=domain, run_id=run_id)
+    w = tr._writers["candidate"]
+    end = time.monotonic() + 10
+    while w.get_publication_matched_status().current_count < 1 and time.monotonic() < end:
+        time.sleep(0.005)
+    time.sleep(0.2)
+    t_next = time.monotonic()
+    for i in range(count):
+        while time.monotonic() < t_next:
+            pass
+        t_next += 1.0 / rate_hz
+        code = struct.pack("<q", time.time_ns()) + bytes(312)  # send time inside the payload
+        tr.publish_candidate(Candidate(sender=0, k=i, p=0, codec="identity/float64", code=code))
+    tr.flush(5.0)
+    tr.sleep(0.5)
+    tr.close()
+""")
+
+
+def receive_from_sender(profile: NetworkProfile, domain: int, rate_hz: float, count: int, wait_s: float):
+    """Run the sender in its own process; returns (one-way latencies s, receive times s, receiver stats)."""
+    from netem.dds import AgentTransport, Roster
+
+    run_id = f"acc{domain}"
+    rx = AgentTransport(1, Roster(2, 0), profile=profile, seed=11, domain_id=domain, run_id=run_id)
+    proc = subprocess.Popen([sys.executable, "-c", SENDER, str(domain), run_id, str(rate_hz), str(count)])
+    lat, times = [], []
+    try:
+        end = time.monotonic() + wait_s
+        last = time.monotonic()
+        # until everything came, or the sender is gone and nothing came for a second (drops)
+        while time.monotonic() < end and len(times) < count:
+            if proc.poll() is not None and time.monotonic() - last > 1.0:
+                break
+            for m in rx.poll_candidates(0.1):
+                t = time.time_ns()
+                lat.append((t - struct.unpack("<q", bytes(m.code[:8]))[0]) * 1e-9)
+                times.append(t * 1e-9)
+                last = time.monotonic()
+        stats = rx.netem_stats()
+    finally:
+        proc.wait(20)
+        rx.close()
+    assert proc.returncode == 0
+    return np.array(lat), np.array(times), stats
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize("domain", [33], indirect=True)
+def test_emulated_delay_is_accurate(domain):
+    lat, _, stats = receive_from_sender(NetworkProfile(name="d", delay_ms=50.0), domain, 20.0, 40, 15.0)
+    assert len(lat) == 40
+    assert abs(lat.mean() - 0.050) <= 0.05 * 0.050, f"mean one-way latency {lat.mean() * 1e3:.3f} ms"
+    assert lat.min() >= 0.050 - 1e-4  # never early
+    assert stats["candidate"]["delivered"] == 40
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize("domain", [34], indirect=True)
+def test_emulated_bandwidth_cap_is_accurate(domain):
+    """Offered 2.4x the cap: the receiver gets exactly the cap (on-wire bytes), and a full queue drops."""
+    cap_kbps, count = 400.0, 240
+    prof = NetworkProfile(name="b", bandwidth_kbps=cap_kbps, queue_packets=60)
+    lat, times, stats = receive_from_sender(prof, domain, 250.0, count, 20.0)
+    st = stats["candidate"]
+    wire = wire_bytes(4 + 4 + 4 + 4 + (4 + 17) + 3 + 4 + 320 + 4)  # the CDR layout of this candidate
+    assert st["wire_bytes"] == st["packets"] * wire
+    thr = (len(times) - 1) * wire * 8 / (times[-1] - times[0])
+    assert abs(thr - cap_kbps * 1e3) <= 0.05 * cap_kbps * 1e3, f"throughput {thr / 1e3:.1f} kbit/s"
+    assert st["queue_dropped"] == count - len(times) > 0
+    assert st["delivered"] == len(times)
+
+
+@pytest.mark.dds
+@pytest.mark.parametrize("domain", [35], indirect=True)
+def test_emulated_loss_on_dds_matches_the_profile(domain):
+    prof = NetworkProfile(name="l", loss={"model": "bernoulli", "rate": 0.2})
+    n = 600
+    lat, times, stats = receive_from_sender(prof, domain, 400.0, n, 15.0)
+    got = len(times)
+    assert stats["candidate"]["packets"] == n and stats["candidate"]["lost"] == n - got
+    assert abs(got - 0.8 * n) <= 5 * np.sqrt(n * 0.16)
