@@ -135,6 +135,11 @@ class NetworkProfile(BaseModel):
         return self
 
     @property
+    def can_lose(self) -> bool:
+        """Packets may be dropped (a loss model, or a queue limit): senders must re-send."""
+        return self.loss.mean_rate > 0.0 or self.queue_packets is not None
+
+    @property
     def is_ideal(self) -> bool:
         """Nothing is delayed, lost or rate-limited."""
         return (self.delay_ms == 0.0 and self.jitter_ms == 0.0 and self.loss.mean_rate == 0.0

@@ -7,7 +7,6 @@ import pytest
 
 from agents.policies import make_policy
 from agents.process import AgentLoop, PoseTimeout, agent_stats
-from cosim.engines.inproc import agent_report
 from cosim.plants import ExactUnicyclePlant
 from cosim.sim_process import InputTimeout, Simulator
 from cosim.wiring import make_agent
@@ -59,12 +58,6 @@ def loop(paper_exact, link, **kw) -> AgentLoop:
     args = dict(steps=10, iterations=3, first_pose_timeout_s=1.0, pose_timeout_s=1.0, resend_s=None)
     args.update(kw)
     return AgentLoop(a, make_policy(paper_exact.policy, paper_exact.controller), link, **args)
-
-
-def test_agent_report_keys_match_the_inproc_engine(paper_exact):
-    a = make_agent(paper_exact, 1)
-    pol = make_policy(paper_exact.policy, paper_exact.controller)
-    assert agent_stats(a, pol) == agent_report(a, pol)
 
 
 def test_agent_takes_the_newest_complete_step_and_counts_the_skipped(paper_exact):

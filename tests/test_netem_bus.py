@@ -2,11 +2,9 @@
 
 from __future__ import annotations
 
-import functools
-
 import pytest
 
-from cosim.config import validate_scenario
+from cosim.config import ConfigError, validate_scenario
 from cosim.engines import inproc
 from netem.bus import InMemoryBus
 from netem.links import wire_bytes
@@ -73,13 +71,19 @@ def test_shared_medium_serialises_all_endpoints():
 
 
 @pytest.mark.slow
-def test_inproc_engine_with_lossy_bus_and_no_wait(monkeypatch):
+def test_inproc_engine_with_lossy_bus_and_no_wait():
     """The engine's agents over the emulated 10 % loss, on virtual time: converges, ~90 % received."""
     s = validate_scenario(scenario_doc("paper_example_n2", plant={"model": "exact_unicycle"},
                                        network="bernoulli_10", policy={"name": "no-wait"}, duration_s=100))
-    monkeypatch.setattr(inproc, "InMemoryBus", functools.partial(InMemoryBus, s.network, s.seed))
     rec = inproc.run_inproc(s)
     sm = rec.summary()
     assert sm["complete"] and sm["final_cost"] <= 1e-10
     assert abs(sm["received_fraction"] - 0.9) <= 0.02
     assert sum(a["deadline_misses"] for a in sm["agents"]) > 0
+
+
+def test_inproc_engine_refuses_waiting_over_a_lossy_network():
+    doc = scenario_doc("paper_example_n2", network="bernoulli_10", policy={"name": "wait"})
+    with pytest.raises(ConfigError, match="policy.name: 'wait' over the lossy network"):
+        validate_scenario(doc)
+    validate_scenario({**doc, "engine": "dds"})  # processes re-send while they wait

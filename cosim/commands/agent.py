@@ -52,7 +52,6 @@ def run_agent_process(s, robot: int, opts, network) -> int:
     agent = make_agent(s, robot)  # compiles/loads the cost before the handshake
     policy = make_policy(s.policy, s.controller)
     c, net = s.controller, s.network
-    lossy = net.loss.mean_rate > 0.0 or net.queue_packets is not None
     tr = AgentTransport(robot, Roster(s.n, opts.recorders), profile=net, seed=s.seed,
                         domain_id=opts.domain_id, run_id=opts.run_id, network=network)
     per_step_bound = c.iterations * s.policy.max_wait_s + 10.0
@@ -61,7 +60,7 @@ def run_agent_process(s, robot: int, opts, network) -> int:
                      # while waiting for the next poses, re-send only what someone may be stuck on:
                      # lock-step, the simulator waits for every input (realtime: it holds the last one);
                      # with "wait", a peer waits for our last candidate (no-wait peers have deadlines)
-                     resend_s=(s.policy.resend_ms / 1e3) if lossy else None,
+                     resend_s=(s.policy.resend_ms / 1e3) if net.can_lose else None,
                      resend_input="input" in net.topics and s.pacing == "lockstep",
                      resend_candidate="candidate" in net.topics and s.policy.name == "wait")
     error = stopped = None

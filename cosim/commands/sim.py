@@ -51,7 +51,6 @@ def run_sim_process(s, opts, network, input_timeout_s=None) -> int:
     roster = Roster(s.n, opts.recorders)
     tr = SimTransport(roster, profile=net, seed=s.seed, domain_id=opts.domain_id, run_id=opts.run_id,
                       network=network)
-    lossy = net.loss.mean_rate > 0.0 or net.queue_packets is not None
     last = [0.0]
 
     def on_step(k: int) -> None:
@@ -68,7 +67,7 @@ def run_sim_process(s, opts, network, input_timeout_s=None) -> int:
         plant = make_plant(s.plant, initial_poses(s), c.dt)
         sim = Simulator(plant, tr, n=s.n, steps=s.steps, dt=c.dt, pacing=s.pacing,
                         input_timeout_s=input_timeout_s or c.iterations * s.policy.max_wait_s + 10.0,
-                        pose_resend_s=(s.policy.resend_ms / 1e3) if lossy and "pose" in net.topics else None,
+                        pose_resend_s=(s.policy.resend_ms / 1e3) if net.can_lose and "pose" in net.topics else None,
                         on_step=on_step)
         try:
             ready["matched_s"] = tr.wait_matched(opts.ready_timeout_s)

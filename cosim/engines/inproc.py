@@ -14,6 +14,7 @@ from typing import Callable, Optional
 
 
 from agents.policies import CommunicationTimeout, make_policy
+from agents.process import agent_stats
 from cosim.config import Scenario
 from cosim.plants import PlantError, make_plant
 from cosim.record import RunRecord
@@ -35,7 +36,7 @@ def run_inproc(s: Scenario, progress: Optional[Progress] = None, tap: Optional[T
     rec = RunRecord.empty(s)
     agents = [make_agent(s, i) for i in range(n)]
     policies = [make_policy(s.policy, c) for _ in range(n)]
-    bus = InMemoryBus()
+    bus = InMemoryBus(s.network, s.seed)
     endpoints = [bus.endpoint(i) for i in range(n)]
     inboxes: list[dict] = [{} for _ in range(n)]
     peers = [[j for j in range(n) if j != i] for i in range(n)]
@@ -76,26 +77,6 @@ def run_inproc(s: Scenario, progress: Optional[Progress] = None, tap: Optional[T
     finally:
         plant.close()
         rec.wall_time_s = time.perf_counter() - t0
-    rec.agent_stats = [agent_report(a, pol) for a, pol in zip(agents, policies)]
+    rec.agent_stats = [agent_stats(a, pol) for a, pol in zip(agents, policies)]
     return rec
 
-
-def agent_report(agent, policy) -> dict:
-    """Per-agent entries of ``summary.json``."""
-    m, o, ps = agent.stats, agent.opt.stats, policy.stats
-    return {
-        "robot": agent.i,
-        "sent": m.sent,
-        "expected": m.expected,
-        "received": m.received,
-        "received_fraction": m.received_fraction,
-        "newer_used": m.newer,
-        "stale_used": m.stale,
-        "missing": m.missing,
-        "rejected": m.rejected,
-        "resends": ps.resends,
-        "deadline_misses": ps.deadline_misses,
-        "late_discarded": ps.late,
-        "armijo_failures": o.armijo_failures,
-        "eliminations": o.eliminations,
-    }
