@@ -64,10 +64,6 @@ class Scenario(BaseModel):
             raise ValueError(
                 f"duration_s={self.duration_s} is not a whole number of controller.dt={self.controller.dt}"
             )
-        if self.engine == "inproc" and self.policy.name == "wait" and self.network.can_lose:
-            # phase by phase, a peer cannot re-send while this agent waits: it would wait forever
-            raise ValueError(f"policy.name: 'wait' over the lossy network {self.network.name!r} needs "
-                             "engine: dds (the inproc engine re-sends nothing); use policy.name: no-wait")
         return self
 
     @property

@@ -11,6 +11,13 @@ candidate goes through the same link models as on DDS (:mod:`netem.links`), on
 the virtual clocks: sent at the sender's clock, held until its delivery time,
 lost or queued per link; with a shared medium, one medium for all endpoints.
 Without one (the default) nothing changes: delivery is immediate and lossless.
+
+Re-sending (``repeat_s``): the engine steps the agents phase by phase, so a
+peer cannot re-send while another agent waits. Instead the bus repeats a
+candidate that a link dropped every ``repeat_s`` of virtual time, on that link,
+until it gets through or ``max_repeats`` is used up: what the DDS agents do by
+re-sending while anyone may wait for them (the ``wait`` policy). The repeats are
+counted as the sender's re-sends.
 """
 
 from __future__ import annotations
@@ -31,8 +38,10 @@ def _name(owner: int) -> str:
 class InMemoryBus:
     """Fan-out of candidate samples between the endpoints of one process."""
 
-    def __init__(self, network: Optional[NetworkProfile] = None, seed: int = 0) -> None:
+    def __init__(self, network: Optional[NetworkProfile] = None, seed: int = 0,
+                 repeat_s: Optional[float] = None, max_repeats: int = 0) -> None:
         self._endpoints: dict[int, "BusEndpoint"] = {}
+        self.repeat_s, self.max_repeats = repeat_s, max_repeats
         self.network = network if network is not None and "candidate" in network.topics else None
         self.seed = seed
         self.medium: Optional[Medium] = None
@@ -63,10 +72,28 @@ class InMemoryBus:
             if self.medium is not None and slot is None:  # the sender's queue was full
                 link.stats.packets += 1
                 link.stats.queue_dropped += 1
-                continue
-            t_deliver = link.transmit(t, wire, slot(rank) if slot is not None else None)
+                t_deliver = None
+            else:
+                t_deliver = link.transmit(t, wire, slot(rank) if slot is not None else None)
+            if t_deliver is None and self.repeat_s:
+                t_deliver = self._repeat(link, t, wire, sender)
             if t_deliver is not None:
                 ep.pending.push(t_deliver, t, msg)
+
+    def _repeat(self, link, t: float, wire: int, sender: int) -> Optional[float]:
+        """Delivery time of the first repeat of a dropped packet that gets through, if any."""
+        for m in range(1, self.max_repeats + 1):
+            t_m = t + m * self.repeat_s
+            self._endpoints[sender].repeats += 1
+            slot = self.medium.occupy(t_m, wire, 1) if self.medium is not None else None
+            if self.medium is not None and slot is None:
+                link.stats.packets += 1
+                link.stats.queue_dropped += 1
+                continue
+            t_deliver = link.transmit(t_m, wire, slot(0) if slot is not None else None)
+            if t_deliver is not None:
+                return t_deliver
+        return None
 
 
 class BusEndpoint:
@@ -79,6 +106,7 @@ class BusEndpoint:
         self.emulator: Optional[NodeEmulator] = None
         self.clock = 0.0
         self.published = 0
+        self.repeats = 0  # dropped candidates of this sender repeated by the bus
 
     def publish(self, msg: Candidate) -> None:
         self.published += 1

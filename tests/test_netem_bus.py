@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from cosim.config import ConfigError, validate_scenario
+from cosim.config import validate_scenario
 from cosim.engines import inproc
 from netem.bus import InMemoryBus
 from netem.links import wire_bytes
@@ -82,8 +82,23 @@ def test_inproc_engine_with_lossy_bus_and_no_wait():
     assert sum(a["deadline_misses"] for a in sm["agents"]) > 0
 
 
-def test_inproc_engine_refuses_waiting_over_a_lossy_network():
-    doc = scenario_doc("paper_example_n2", network="bernoulli_10", policy={"name": "wait"})
-    with pytest.raises(ConfigError, match="policy.name: 'wait' over the lossy network"):
-        validate_scenario(doc)
-    validate_scenario({**doc, "engine": "dds"})  # processes re-send while they wait
+@pytest.mark.slow
+def test_inproc_engine_waiting_over_a_lossy_network_repeats_lost_candidates():
+    """wait + 10 % loss on inproc: every awaited message arrives (as repeats), ~1/9 of sends repeated."""
+    s = validate_scenario(scenario_doc("paper_example_n2", plant={"model": "exact_unicycle"},
+                                       network="bernoulli_10", policy={"name": "wait"}, duration_s=50))
+    sm = inproc.run_inproc(s).summary()
+    assert sm["complete"] and sm["received_fraction"] == 1.0
+    sent = sm["messages_sent"]
+    resends = sum(a["resends"] for a in sm["agents"])
+    # each copy is lost with p = 0.1: expected repeats per send p / (1 - p)
+    expected = sent * 0.1 / 0.9
+    assert abs(resends - expected) <= 4 * (sent * 0.1 / 0.81) ** 0.5
+
+
+def test_repeats_stop_after_max_repeats():
+    bus = InMemoryBus(NetworkProfile(name="t", loss={"model": "bernoulli", "rate": 1.0 - 1e-12}), seed=0,
+                      repeat_s=0.02, max_repeats=5)
+    eps = [bus.endpoint(i) for i in range(2)]
+    eps[0].publish(cand(0))
+    assert eps[1].poll_candidates(10.0) == [] and eps[0].repeats == 5

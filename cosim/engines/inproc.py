@@ -36,7 +36,9 @@ def run_inproc(s: Scenario, progress: Optional[Progress] = None, tap: Optional[T
     rec = RunRecord.empty(s)
     agents = [make_agent(s, i) for i in range(n)]
     policies = [make_policy(s.policy, c) for _ in range(n)]
-    bus = InMemoryBus(s.network, s.seed)
+    waiting = s.policy.name == "wait" and s.network.can_lose
+    repeat_s = s.policy.resend_ms / 1000.0 if waiting else None
+    bus = InMemoryBus(s.network, s.seed, repeat_s, int(s.policy.max_wait_s / repeat_s) if waiting else 0)
     endpoints = [bus.endpoint(i) for i in range(n)]
     inboxes: list[dict] = [{} for _ in range(n)]
     peers = [[j for j in range(n) if j != i] for i in range(n)]
@@ -78,5 +80,7 @@ def run_inproc(s: Scenario, progress: Optional[Progress] = None, tap: Optional[T
         plant.close()
         rec.wall_time_s = time.perf_counter() - t0
     rec.agent_stats = [agent_stats(a, pol) for a, pol in zip(agents, policies)]
+    for report, ep in zip(rec.agent_stats, endpoints):
+        report["resends"] += ep.repeats
     return rec
 
