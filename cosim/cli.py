@@ -20,6 +20,8 @@ COMMANDS = (
     "cosim.commands.sim",
     "cosim.commands.agent",
     "cosim.commands.record",
+    "cosim.commands.train",
+    "cosim.commands.experiment",
 )
 
 

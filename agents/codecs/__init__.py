@@ -2,16 +2,33 @@
 
 from __future__ import annotations
 
+import numpy as np
+
+from agents.codecs.autoencoder import AutoencoderCodec
 from agents.codecs.base import Codec, CodecError
 from agents.codecs.identity import IdentityCodec
+from agents.codecs.modelfile import ModelFileError
+from agents.codecs.pca import PCACodec
+from agents.codecs.quantize import UniformQuantizer
 from agents.settings import Bounds, CodecSettings
 
 
 def make_codec(settings: CodecSettings, horizon: int, bounds: Bounds) -> Codec:
-    """The codec a scenario asks for."""
+    """The codec a scenario asks for (model files default to the shipped ones in configs/models)."""
+    lower = np.array([bounds.v[0], bounds.omega[0]])
+    upper = np.array([bounds.v[1], bounds.omega[1]])
     if settings.name == "identity":
         return IdentityCodec(horizon, settings.dtype)
-    raise CodecError(f"codec.name: {settings.name!r} is not available yet")
+    if settings.name == "autoencoder":
+        return AutoencoderCodec.from_file(settings.model, horizon, lower, upper, settings.dtype,
+                                          settings.code_length)
+    if settings.name == "pca":
+        return PCACodec.from_file(settings.model, horizon, lower, upper, settings.code_length,
+                                  settings.dtype)
+    if settings.name == "quantize":
+        return UniformQuantizer(horizon, lower, upper, settings.bits)
+    raise CodecError(f"codec.name: {settings.name!r} is not available")
 
 
-__all__ = ["Codec", "CodecError", "IdentityCodec", "make_codec"]
+__all__ = ["Codec", "CodecError", "ModelFileError", "IdentityCodec", "AutoencoderCodec", "PCACodec",
+           "UniformQuantizer", "make_codec"]

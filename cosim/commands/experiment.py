@@ -1,0 +1,13 @@
+"""``dmpc experiment NAME``: batch experiments that write tables and plots under results/."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("experiment", help="run a batch experiment (tables + plots under results/)")
+    esub = p.add_subparsers(dest="experiment", required=True, metavar="NAME")
+    from cosim.experiments import codec_table
+
+    codec_table.register(esub)

@@ -1,0 +1,1 @@
+"""Experiments that run many scenarios and write a table and a plot under results/."""
