@@ -11,6 +11,7 @@ import importlib
 import logging
 import sys
 
+from agents.codecs import CodecError
 from cosim.config import ConfigError
 
 #: modules with a ``register(subparsers)`` function, in help order
@@ -36,7 +37,7 @@ def main(argv: list[str] | None = None) -> int:
                         format="%(levelname)s %(name)s: %(message)s")
     try:
         return int(args.func(args) or 0)
-    except ConfigError as err:
+    except (ConfigError, CodecError) as err:  # bad scenario, file or model: named, exit 2
         print(f"dmpc: invalid input: {err}", file=sys.stderr)
         return 2
 

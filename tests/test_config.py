@@ -104,3 +104,9 @@ def test_resolved_config_round_trips(tmp_path):
     s = load_scenario(PAPER)
     again = validate_scenario(yaml.safe_load(dump_scenario(s)))
     assert again == s
+
+
+def test_missing_codec_model_exits_2_naming_the_file(tmp_path, capsys):
+    code = main(["run", str(PAPER), "--set", "codec.name=autoencoder", "--set", "codec.model=nope.json",
+                 "--out", str(tmp_path / "r"), "--quiet"])
+    assert code == 2 and "nope.json" in capsys.readouterr().err
