@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Optional, Protocol
+from typing import Callable, Optional, Protocol
 
 import numpy as np
 
@@ -151,15 +151,37 @@ class AgentLoop:
                 raise PoseTimeout(f"agent {self.agent.i}: no complete poses of step {k} within {bound:g} s "
                                   f"(robots heard per step: {have or 'none'})")
             if now >= next_resend and self._last_input is not None:
-                if self.resend_input:
-                    link.publish_input(self._last_input)
-                    self.stats.input_resends += 1
-                if self.resend_candidate and self._last_candidate is not None:
-                    link.publish_candidate(self._last_candidate)
-                    self.stats.candidate_resends += 1
+                self._resend_last()
                 resend = min(2 * resend, 4 * self.resend_s)  # back off: the others may just be busy
                 next_resend = now + resend
             wait = max(0.0, min(t0 + bound, next_resend) - now)
+
+    def _resend_last(self) -> None:
+        """Re-send what someone may still be waiting for: the own last input and candidate."""
+        if self.resend_input:
+            self.link.publish_input(self._last_input)
+            self.stats.input_resends += 1
+        if self.resend_candidate and self._last_candidate is not None:
+            self.link.publish_candidate(self._last_candidate)
+            self.stats.candidate_resends += 1
+
+    def linger(self, wait_stop: Callable[[float], Optional[object]], bound_s: float) -> Optional[object]:
+        """After the last step, until ``wait_stop(timeout)`` returns the STOP (bounded).
+
+        The last input may have been lost on the way to the simulator, which waits
+        for it: keep re-sending it (and the last candidate) meanwhile, as while
+        waiting for poses.
+        """
+        end = self.link.now() + bound_s
+        while True:
+            left = end - self.link.now()
+            if left <= 0.0:
+                return None
+            stop = wait_stop(min(left, self.resend_s) if self.resend_s else left)
+            if stop is not None:
+                return stop
+            if self.resend_s and self._last_input is not None:
+                self._resend_last()
 
 
 def agent_stats(agent: Agent, policy: Policy) -> dict:

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 from agents.policies import make_policy
-from agents.process import AgentLoop, PoseTimeout, agent_stats
+from agents.process import AgentLoop, PoseTimeout
+from agents.settings import PolicySettings
 from cosim.plants import ExactUnicyclePlant
 from cosim.sim_process import InputTimeout, Simulator
 from cosim.wiring import make_agent
@@ -149,3 +150,23 @@ def test_realtime_holds_the_previous_input_of_a_robot_that_is_late():
     assert r.steps_done == 4 and r.input_misses == 1
     assert np.array_equal(r.inputs[2, 1], r.inputs[1, 1]) and np.isnan(r.costs[2, 1])
     assert link.t == pytest.approx(4 * 0.25)  # one δt of (virtual) wall clock per step
+
+
+def test_after_the_last_step_the_agent_resends_its_input_until_stop(paper_exact):
+    """The last input may be lost and the simulator waits for it: re-send until STOP comes."""
+    link = PoseScript([(0.0, pose(0, 0)), (0.0, pose(1, 0))])
+    no_wait = paper_exact.model_copy(update={"policy": PolicySettings(name="no-wait")})
+    lp = loop(no_wait, link, steps=1, resend_s=0.02)  # no peer answers: iterations end on deadline
+    lp.run()
+    assert len(link.inputs) == 1
+
+    t_done = link.t
+
+    def wait_stop(timeout_s: float):  # STOP arrives 0.1 s after the last step
+        link.t += timeout_s
+        return "STOP" if link.t >= t_done + 0.1 else None
+
+    assert lp.linger(wait_stop, bound_s=5.0) == "STOP"
+    resent = link.inputs[1:]
+    assert len(resent) >= 3 and all(m is link.inputs[0][1] for _, m in resent)
+    assert lp.linger(lambda timeout_s: None, bound_s=0.0) is None  # bounded

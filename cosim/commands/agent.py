@@ -70,7 +70,7 @@ def run_agent_process(s, robot: int, opts, network) -> int:
         ready_s = tr.wait_matched(opts.ready_timeout_s)
         tr.announce(ReadyState.READY)
         loop.run()
-        cmd = tr.wait_stop(per_step_bound)
+        cmd = loop.linger(tr.wait_stop, per_step_bound)
         stopped = cmd.reason if cmd is not None else None
         if cmd is None:
             log.warning("agent %d: no STOP within %g s after the last step", robot, per_step_bound)
