@@ -39,6 +39,15 @@ class FormationTask:
         pos = np.array([gx, gy]) + self.offsets @ rot.T
         return np.column_stack([pos, np.full(self.n, gth)])
 
+    def output_error(self, z: np.ndarray) -> float:
+        """Δy = ‖y^R(z, θ̂_d) − y_d^R‖₂ (eq. 4 and 6), the paper's overall output error."""
+        def y_r(poses: np.ndarray) -> np.ndarray:
+            centre, rel = output_map([tuple(p) for p in poses], self.goal[2], np)
+            return np.concatenate([centre, np.ravel(rel)])
+
+        # the desired poses have output y_d^R exactly (θ_j,d = θ̂_d, eq. 7)
+        return float(np.linalg.norm(y_r(np.asarray(z, dtype=float)) - y_r(self.desired_poses())))
+
     def cost_parameters(self, weights: Weights, scale: float = 1.0) -> np.ndarray:
         """Parameter vector p of the compiled cost: [θ̂_d, x̂_d^R, ŷ_d^R, offsets, q, r, scale]."""
         gx, gy, gth = self.goal

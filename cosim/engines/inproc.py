@@ -5,13 +5,19 @@ every agent proposes, the bus fans the candidates out and every agent's policy
 gathers its inbox; then every agent's applied input; the plant steps by δt.
 The agents are the same :class:`agents.agent.Agent` objects the DDS agent
 process runs, with the same policies, so both engines give the same numbers.
+
+Time: with a network profile, candidates travel through the emulated links on
+virtual clocks (:mod:`netem.bus`). Computing takes no virtual time; waiting for
+messages does. Step k starts at max(k·δt, the latest agent clock) — the
+simulator waits for every input, as in the paper's experiments — so
+``emulated_runtime_s`` in the summary exceeds T when waiting overran δt. Poses
+and inputs are delivered instantly (only candidates are emulated here).
 """
 
 from __future__ import annotations
 
 import time
 from typing import Callable, Optional
-
 
 from agents.policies import CommunicationTimeout, make_policy
 from agents.process import agent_stats
@@ -49,8 +55,10 @@ def run_inproc(s: Scenario, progress: Optional[Progress] = None, tap: Optional[T
         z = plant.reset()
         rec.poses[0] = z
         for k in range(s.steps):
+            # the simulator steps once every input is in, and not before k·δt (virtual time)
+            t_step = max([k * c.dt] + [ep.now() for ep in endpoints])
             for a, ep in zip(agents, endpoints):
-                ep.advance_to(k * c.dt)
+                ep.advance_to(t_step)
                 a.start_step(k, z)
             for p in range(c.iterations):
                 msgs = [a.propose(p) for a in agents]
@@ -79,6 +87,9 @@ def run_inproc(s: Scenario, progress: Optional[Progress] = None, tap: Optional[T
     finally:
         plant.close()
         rec.wall_time_s = time.perf_counter() - t0
+    # virtual time the run would have taken with zero compute time (longer than T when
+    # waiting for messages made steps overrun δt; meaningful with a network profile)
+    rec.extra["emulated_runtime_s"] = max([rec.steps_done * c.dt] + [ep.now() for ep in endpoints])
     rec.agent_stats = [agent_stats(a, pol) for a, pol in zip(agents, policies)]
     for report, ep in zip(rec.agent_stats, endpoints):
         report["resends"] += ep.repeats

@@ -1,0 +1,199 @@
+"""``dmpc experiment network``: what compression buys on a constrained network.
+
+The paper's embedded-hardware experiments (section 5.4: four robots parallel
+parking, T = 200 s, Wi-Fi, p̄ = 3 and 10, waiting / not waiting) rerun on the
+emulated network, plus two sweeps the paper could not run:
+
+- ``table``: full communication (FC) vs the autoencoder (RC) × wait / no-wait ×
+  p̄ = 3 / 10 over one network profile (default ``congested_wifi``): received
+  messages in %, emulated runtime, final cost (paper tables 3 and 4);
+- ``capacity``: a shared half-duplex medium of capacity C (100 µs airtime
+  overhead per packet, unicast copy per receiver), p̄ = 10, no-wait: received
+  fraction and final cost against C for FC, RC (float64 and float16 codes) and
+  the naive H = 5;
+- ``loss``: Bernoulli loss against the final cost, FC and RC, p̄ = 3, no-wait.
+
+All runs use the inproc engine, whose in-memory bus runs the same link models
+as the DDS transport on virtual time (computation takes no time there, so
+these results isolate the network; ``dmpc run`` with ``engine: dds`` measures
+both). Writes ``table.md``, ``runs.csv``, ``capacity.png``, ``loss.png`` and
+``meta.json`` to OUT (default ``results/network``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import time
+from pathlib import Path
+
+import yaml
+
+from cosim.config import PROJECT_ROOT, ConfigError
+from cosim.experiments.batch import Outcome, fmt, markdown_table, run_batch
+
+SCENARIO = PROJECT_ROOT / "configs" / "scenarios" / "parallel_parking_4.yaml"
+NETWORKS = PROJECT_ROOT / "configs" / "networks"
+CAPACITIES_KBPS = (500, 1000, 1500, 2000, 3000, 4000, 8000)
+LOSSES = (0.0, 0.05, 0.1, 0.2, 0.3, 0.4)
+
+#: codec cases: label -> scenario changes
+CODECS = {
+    "FC": {"codec": {"name": "identity"}},
+    "RC": {"codec": {"name": "autoencoder"}},
+    "RC float16": {"codec": {"name": "autoencoder", "dtype": "float16"}},
+    "FC H=5": {"codec": {"name": "identity"}, "controller": {"horizon": 5}},
+}
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("network", help="FC vs RC over emulated Wi-Fi, capacity and loss sweeps (results/network)")
+    p.add_argument("--scenario", type=Path, default=SCENARIO, help="scenario file (default: parallel_parking_4)")
+    p.add_argument("--profile", default="congested_wifi", help="network profile of the table (configs/networks)")
+    p.add_argument("--duration", type=float, default=None, help="override duration_s")
+    p.add_argument("--parts", default="table,capacity,loss", help="which parts to run")
+    p.add_argument("--out", type=Path, default=PROJECT_ROOT / "results" / "network")
+    p.add_argument("--workers", type=int, default=2)
+    p.set_defaults(func=main)
+
+
+def _doc(base: dict, codec: str, iterations: int, policy: str, network: dict) -> dict:
+    change = CODECS[codec]
+    return {**base, "codec": change["codec"], "policy": {"name": policy}, "network": network,
+            "controller": {**base.get("controller", {}), "iterations": iterations, **change.get("controller", {})}}
+
+
+def _medium(capacity_kbps: float) -> dict:
+    return {"name": f"medium_{capacity_kbps:g}kbps", "delay_ms": 2.0, "queue_packets": 100,
+            "mac_overhead_bytes": 38,
+            "shared_medium": {"capacity_kbps": capacity_kbps, "airtime_overhead_us": 100.0}}
+
+
+def jobs(base: dict, profile: dict, parts: list[str]) -> list[tuple[str, dict]]:
+    """(label, scenario) pairs; labels are 'part|codec|p̄|policy|x'."""
+    out = []
+    if "table" in parts:
+        for codec in ("FC", "RC"):
+            for iters in (3, 10):
+                for policy in ("no-wait", "wait"):
+                    out.append((f"table|{codec}|{iters}|{policy}|{profile['name']}",
+                                _doc(base, codec, iters, policy, profile)))
+    if "capacity" in parts:
+        for codec in CODECS:
+            for c in CAPACITIES_KBPS:
+                out.append((f"capacity|{codec}|10|no-wait|{c}", _doc(base, codec, 10, "no-wait", _medium(c))))
+    if "loss" in parts:
+        for codec in ("FC", "RC"):
+            for q in LOSSES:
+                net = {"name": f"bernoulli_{q:g}", "loss": {"model": "bernoulli", "rate": q}}
+                out.append((f"loss|{codec}|3|no-wait|{q}", _doc(base, codec, 3, "no-wait", net)))
+    return out
+
+
+def main(args: argparse.Namespace) -> int:
+    from cosim.rundir import atomic_directory
+
+    parts = [p.strip() for p in args.parts.split(",") if p.strip()]
+    if not parts or any(p not in ("table", "capacity", "loss") for p in parts):
+        raise ConfigError(f"--parts: expected a subset of table,capacity,loss, got {args.parts!r}")
+    path = NETWORKS / f"{args.profile}.yaml"
+    if not path.is_file():
+        raise ConfigError(f"--profile: no network profile {args.profile!r} (looked for {path})")
+    base = yaml.safe_load(args.scenario.read_text())
+    if args.duration is not None:
+        base["duration_s"] = args.duration
+    t0 = time.perf_counter()
+    results = run_batch(jobs(base, yaml.safe_load(path.read_text()), parts), args.workers, "network runs")
+    rows = [row(r) for r in results]
+    with atomic_directory(args.out) as tmp:
+        write_runs(tmp / "runs.csv", rows)
+        (tmp / "table.md").write_text(report(rows, args.profile))
+        if "capacity" in parts:
+            plot_sweep(tmp / "capacity.png", rows, "capacity", "shared-medium capacity in kbit/s")
+        if "loss" in parts:
+            plot_sweep(tmp / "loss.png", rows, "loss", "Bernoulli loss probability")
+        meta = {"scenario": str(args.scenario), "profile": args.profile, "parts": parts,
+                "duration_s": base["duration_s"], "wall_time_s": time.perf_counter() - t0}
+        (tmp / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
+    print((args.out / "table.md").read_text())
+    return 0
+
+
+def row(r: Outcome) -> dict:
+    part, codec, iters, policy, x = r.label.split("|")
+    sm = r.summary
+    return {
+        "part": part, "codec": codec, "iterations": int(iters), "policy": policy, "x": x,
+        "bytes_per_message": sm["payload_bytes_per_message"],
+        "received_percent": 100.0 * (sm["received_fraction"] or 0.0),
+        "deadline_misses": sum(a["deadline_misses"] for a in sm["agents"]),
+        "resends": sum(a["resends"] for a in sm["agents"]),
+        "emulated_runtime_s": sm["emulated_runtime_s"],
+        "final_cost": sm["final_cost"],
+        "time_to_cost_below_1e-8_s": sm["time_to_cost_below"]["1e-08"],
+        "final_output_error": float(r.output_error[-1]),
+        "complete": sm["complete"],
+    }
+
+
+def write_runs(path: Path, rows: list[dict]) -> None:
+    with path.open("w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+def report(rows: list[dict], profile: str) -> str:
+    text = []
+    table = [r for r in rows if r["part"] == "table"]
+    if table:
+        text.append(f"## Paper tables 3 and 4 on the emulated `{profile}` network\n\n"
+                    "Four robots parallel parking, T = 200 s, multibody plant; inproc engine, "
+                    "candidates through the emulated links on virtual time.\n\n")
+        cells = [[f"{r['codec']} ({'waiting' if r['policy'] == 'wait' else 'not waiting'})", r["iterations"],
+                  r["bytes_per_message"], f"{r['received_percent']:.2f}", f"{r['emulated_runtime_s']:.2f}",
+                  fmt(r["final_cost"]), fmt(r["time_to_cost_below_1e-8_s"], "g"), r["deadline_misses"],
+                  r["resends"]] for r in table]
+        text.append(markdown_table(["type", "p̄", "bytes/msg", "received %", "runtime, s", "final J",
+                                    "t(J<1e-8), s", "deadline misses", "re-sends"], cells))
+    for part, unit in (("capacity", "kbit/s"), ("loss", "loss probability")):
+        sweep = [r for r in rows if r["part"] == part]
+        if not sweep:
+            continue
+        xs = sorted({r["x"] for r in sweep}, key=float)
+        codecs = list(dict.fromkeys(r["codec"] for r in sweep))
+        by = {(r["codec"], r["x"]): r for r in sweep}
+        text.append(f"\n## {part} sweep (received % / final J / t(J<1e-8) in s), x in {unit}\n\n")
+        cells = [[x] + [f"{by[c, x]['received_percent']:.1f} / {fmt(by[c, x]['final_cost'])} / "
+                        f"{fmt(by[c, x]['time_to_cost_below_1e-8_s'], 'g')}" for c in codecs] for x in xs]
+        text.append(markdown_table([unit] + codecs, cells))
+    return "".join(text)
+
+
+def plot_sweep(path: Path, rows: list[dict], part: str, xlabel: str) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    sweep = [r for r in rows if r["part"] == part]
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(6.5, 6), sharex=True)
+    for codec in dict.fromkeys(r["codec"] for r in sweep):
+        rs = sorted((r for r in sweep if r["codec"] == codec), key=lambda r: float(r["x"]))
+        x = [float(r["x"]) for r in rs]
+        label = f"{codec} ({rs[0]['bytes_per_message']} B)"
+        top.plot(x, [r["received_percent"] for r in rs], "o-", label=label)
+        bottom.semilogy(x, [max(r["final_cost"] or np.nan, 1e-20) for r in rs], "o-", label=label)
+    top.set_ylabel("messages received in %")
+    bottom.set_ylabel("final cost J")
+    bottom.set_xlabel(xlabel)
+    if part == "capacity":
+        bottom.set_xscale("log")
+    for ax in (top, bottom):
+        ax.grid(alpha=0.3, which="both")
+    top.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
