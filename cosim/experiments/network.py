@@ -179,19 +179,23 @@ def plot_sweep(path: Path, rows: list[dict], part: str, xlabel: str) -> None:
     import numpy as np
 
     sweep = [r for r in rows if r["part"] == part]
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(6.5, 6), sharex=True)
-    for codec in dict.fromkeys(r["codec"] for r in sweep):
+    fig, (top, mid, bottom) = plt.subplots(3, 1, figsize=(6.5, 8), sharex=True)
+    for i, codec in enumerate(dict.fromkeys(r["codec"] for r in sweep)):
         rs = sorted((r for r in sweep if r["codec"] == codec), key=lambda r: float(r["x"]))
         x = [float(r["x"]) for r in rs]
-        label = f"{codec} ({rs[0]['bytes_per_message']} B)"
-        top.plot(x, [r["received_percent"] for r in rs], "o-", label=label)
-        bottom.semilogy(x, [max(r["final_cost"] or np.nan, 1e-20) for r in rs], "o-", label=label)
+        style = {"marker": "osd^"[i % 4], "ls": ("-", "--", ":", "-.")[i % 4],
+                 "label": f"{codec} ({rs[0]['bytes_per_message']} B)"}
+        top.plot(x, [r["received_percent"] for r in rs], **style)
+        mid.plot(x, [r["time_to_cost_below_1e-8_s"] if r["time_to_cost_below_1e-8_s"] is not None else np.nan
+                     for r in rs], **style)
+        bottom.semilogy(x, [max(r["final_cost"] or np.nan, 1e-20) for r in rs], **style)
     top.set_ylabel("messages received in %")
+    mid.set_ylabel("time to J < 1e-8 in s")
     bottom.set_ylabel("final cost J")
     bottom.set_xlabel(xlabel)
     if part == "capacity":
         bottom.set_xscale("log")
-    for ax in (top, bottom):
+    for ax in (top, mid, bottom):
         ax.grid(alpha=0.3, which="both")
     top.legend(fontsize=8)
     fig.tight_layout()
