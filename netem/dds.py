@@ -304,24 +304,22 @@ class Node:
 
     def sleep(self, timeout_s: float) -> None:
         """Pass ``timeout_s`` while pumping (the event loop's idle)."""
-        end = clock() + timeout_s
-        while True:
-            self.pump()
-            left = end - clock()
-            if left <= 0.0:
-                return
-            self.wait(left)
+        self._pump_for(timeout_s, self.wait)
 
     def idle(self, timeout_s: float, every_s: float = 0.02) -> None:
         """Pass ``timeout_s``, pumping every ``every_s`` (not on every sample: an observer that
         wakes for each sample takes a share of the two cores from the control loop)."""
+        self._pump_for(timeout_s, lambda left: time.sleep(min(every_s, left)))
+
+    def _pump_for(self, timeout_s: float, pause: Callable[[float], None]) -> None:
+        """Pump, then ``pause(seconds left)``, until ``timeout_s`` has passed."""
         end = clock() + timeout_s
         while True:
             self.pump()
             left = end - clock()
             if left <= 0.0:
                 return
-            time.sleep(min(every_s, left))
+            pause(left)
 
     def poll_queue(self, queue: DeliveryQueue, timeout_s: float) -> list:
         """Items of ``queue`` due now; if none, wait at most ``timeout_s`` for some."""
@@ -408,6 +406,11 @@ class Node:
             if self.stop is None:
                 self.wait(min(0.05, end - clock()))
         return self.stop
+
+    def sign_off(self, error: Optional[str], timeout_s: float = 5.0) -> bool:
+        """Announce DONE (or FAILED with ``error``), then :meth:`flush`: the last words of a process."""
+        self.announce(ReadyState.FAILED if error else ReadyState.DONE, error or "")
+        return self.flush(timeout_s)
 
     def flush(self, timeout_s: float = 5.0) -> bool:
         """Wait (bounded) until every reliable reader acknowledged what this node wrote."""

@@ -97,8 +97,7 @@ def run_agent_process(s, robot: int, opts, network) -> int:
         })
         try:
             tr.report(report)
-            tr.announce(ReadyState.FAILED if error else ReadyState.DONE, error or "")
-            tr.flush(5.0)
+            tr.sign_off(error)
         finally:
             tr.close()
     if error:

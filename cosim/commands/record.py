@@ -87,8 +87,7 @@ def run_recorder_process(s, opts, network, ident: int = 0, out: Path | None = No
         try:
             tap.report({"recorder": summary, "error": error, "files": sorted(files),
                         "host": socket.gethostname(), "pid": os.getpid(), "wall_time_s": clock() - t0, "cpu_s": time.process_time()})
-            tap.announce(ReadyState.FAILED if error else ReadyState.DONE, error or "")
-            tap.flush(5.0)
+            tap.sign_off(error)
         finally:
             reports = dict(tap.reports)
             tap.close()

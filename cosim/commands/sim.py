@@ -100,8 +100,7 @@ def run_sim_process(s, opts, network, input_timeout_s=None) -> int:
         try:
             tr.report(report)
             tr.command(CommandKind.STOP, report["steps_done"], error or "done")
-            tr.announce(ReadyState.FAILED if error else ReadyState.DONE, error or "")
-            tr.flush(5.0)
+            tr.sign_off(error)
         finally:
             tr.close()
     if error:
