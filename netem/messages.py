@@ -162,14 +162,19 @@ DATA_TOPICS = ("pose", "candidate", "input")
 # -- QoS ---------------------------------------------------------------------------------------
 #: a reliable write blocks at most this long when the receiver's buffers are full
 MAX_BLOCKING = duration(milliseconds=200)
-#: per-key history of data topics. ≥ 2 (measured: KeepLast(1) loses round r to round r+1
+#: per-key history of data readers. ≥ 2 (measured: KeepLast(1) loses round r to round r+1
 #: before it is read); 8 also absorbs a burst of wait-policy re-sends of one agent.
 DATA_DEPTH = 8
-#: candidates, poses and inputs: reliable, volatile, KeepLast(DATA_DEPTH) per sender key
+#: per-key history of data writers: how many newer samples may be written before an
+#: unacknowledged one is evicted. A reliable reader repairs a sample only while it is in the
+#: writer's history; with 8, a recorder starved of CPU for ~8 lock-step steps (~0.2 s on a
+#: loaded host) lost an input sample for good (no UDP drop: the repair came too late).
+WRITER_DEPTH = 128
+#: candidates, poses and inputs: reliable, volatile, KeepLast(WRITER_DEPTH) per sender key
 DATA_QOS = Qos(
     Policy.Reliability.Reliable(MAX_BLOCKING),
     Policy.Durability.Volatile,
-    Policy.History.KeepLast(DATA_DEPTH),
+    Policy.History.KeepLast(WRITER_DEPTH),
 )
 #: data readers also ignore the samples of their own participant (an agent does not hear itself)
 DATA_READER_QOS = Qos(
