@@ -23,8 +23,8 @@ $(FMU_STAMP): $(STAMP) $(wildcard fmus/*.mo fmus/templates/*) cosim/plants/model
 
 # the paper's example with the shipped autoencoder (a run directory), then FC vs RC side by side
 demo: $(STAMP) fmus
-	$(BIN)/dmpc run configs/scenarios/paper_example_n2.yaml --set codec.name=autoencoder --out results/demo/run
-	$(BIN)/dmpc experiment example --out results/demo/example
+	$(BIN)/dmpc run configs/scenarios/paper_example_n2.yaml --set codec.name=autoencoder --out results/demo/run --force
+	$(BIN)/dmpc experiment example --out results/demo/example --force
 
 test: $(STAMP) fmus
 	$(BIN)/python -m pytest -q

@@ -1,19 +1,20 @@
 """Run directories: resolved config, summary, columnar data, plots — written atomically.
 
-Everything is written into ``DIR.partial/`` and renamed to ``DIR`` only at the
-end, so a directory named ``DIR`` is always whole; a run cut short still gets
-its directory, with ``"complete": false`` in ``summary.json``.
+Everything is written into a fresh ``DIR.partial-XXXX/`` and moved to ``DIR``
+only at the end (:func:`cosim.outputs.atomic_directory`), so a directory named
+``DIR`` is always whole; a run cut short still gets its directory, with
+``"complete": false`` in ``summary.json``. An existing ``DIR`` is replaced only
+with ``force`` and only if dmpc wrote it (:mod:`cosim.outputs`).
 """
 
 from __future__ import annotations
 
 import json
 import shutil
-from contextlib import contextmanager
 from pathlib import Path
-from typing import Iterator
 
 from cosim.config import dump_scenario
+from cosim.outputs import atomic_directory
 from cosim.plots import plot_cost, plot_trajectories
 from cosim.record import RunRecord
 
@@ -22,26 +23,10 @@ FILES = ("config.yaml", "summary.json", "trajectory.parquet", "cost.parquet",
          "trajectories.png", "cost.png")
 
 
-@contextmanager
-def atomic_directory(out: Path) -> Iterator[Path]:
-    """Yield ``out.partial/`` to write into; on success it replaces ``out`` whole.
-
-    If the body raises, ``out.partial`` stays for inspection and ``out`` is untouched.
-    """
-    out = Path(out)
-    tmp = out.with_name(out.name + ".partial")
-    if tmp.exists():
-        shutil.rmtree(tmp)
-    tmp.mkdir(parents=True)
-    yield tmp
-    if out.exists():
-        shutil.rmtree(out)
-    tmp.rename(out)
-
-
-def write_run(rec: RunRecord, out: Path, extra_files: dict[str, Path] | None = None) -> Path:
-    """Write ``rec`` to directory ``out`` (replacing an older one); returns ``out``."""
-    with atomic_directory(out) as tmp:
+def write_run(rec: RunRecord, out: Path, extra_files: dict[str, Path] | None = None,
+              force: bool = False) -> Path:
+    """Write ``rec`` to directory ``out`` (``force``: replacing an earlier result there); returns ``out``."""
+    with atomic_directory(out, force) as tmp:
         _write_run(rec, tmp, extra_files)
     return Path(out)
 

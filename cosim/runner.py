@@ -7,12 +7,15 @@ from pathlib import Path
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 
 from cosim.config import Scenario
+from cosim.outputs import check_directory
 from cosim.record import RunRecord
 from cosim.rundir import write_run
 
 
-def run_scenario(s: Scenario, out: Path, progress: bool = True) -> tuple[RunRecord, Path]:
-    """Run ``s`` and write ``out``; returns the record and the directory written."""
+def run_scenario(s: Scenario, out: Path, progress: bool = True, force: bool = False) -> tuple[RunRecord, Path]:
+    """Run ``s`` and write ``out`` (checked first: see :mod:`cosim.outputs`); returns the record and
+    the directory written."""
+    check_directory(out, force)
     from cosim.engines.dds import run_dds
     from cosim.engines.inproc import run_inproc
 
@@ -29,4 +32,4 @@ def run_scenario(s: Scenario, out: Path, progress: bool = True) -> tuple[RunReco
         with Progress(*columns, transient=True) as bar:
             task = bar.add_task("run", total=s.steps)
             rec = engines[s.engine](s, progress=lambda k: bar.update(task, completed=k))
-    return rec, write_run(rec, out, extra_files=rec.files or None)
+    return rec, write_run(rec, out, extra_files=rec.files or None, force=force)

@@ -10,6 +10,7 @@ import pytest
 
 from cosim.config import validate_scenario
 from cosim.engines import inproc
+from cosim.outputs import MANIFEST
 from cosim.plants import PlantError
 from cosim.record import time_below
 from cosim.rundir import FILES
@@ -34,8 +35,8 @@ def test_paper_example_full_communication(paper_exact, tmp_path):
     assert sm["received_fraction"] == 1.0 and sm["messages_sent"] == 2 * 800 * 3
     assert sm["payload_bytes_per_message"] == 320  # 40 float64
     # the run directory is whole, and its tables are what the summary says
-    assert sorted(p.name for p in out.iterdir()) == sorted(FILES)
-    assert not (tmp_path / "run.partial").exists()
+    assert sorted(p.name for p in out.iterdir()) == sorted(FILES + (MANIFEST,))
+    assert [p.name for p in tmp_path.iterdir()] == ["run"]  # no partial directory left
     traj = pd.read_parquet(out / "trajectory.parquet")
     cost = pd.read_parquet(out / "cost.parquet")
     assert len(traj) == 801 * 2 and len(cost) == 800 * 2

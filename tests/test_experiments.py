@@ -13,6 +13,7 @@ from agents.settings import Bounds, CodecSettings
 from cosim.config import PROJECT_ROOT
 from cosim.experiments import compare, network
 from cosim.experiments.batch import run_one
+from cosim.outputs import MANIFEST
 from netem.links import wire_bytes
 from netem.messages import Candidate, payload_size
 
@@ -22,11 +23,11 @@ PAPER = PROJECT_ROOT / "configs" / "scenarios" / "paper_example_n2.yaml"
 @pytest.mark.slow
 def test_example_writes_a_whole_directory_and_full_communication_is_most_accurate(tmp_path):
     out = tmp_path / "example"
-    args = argparse.Namespace(comparison="example", scenario=PAPER, duration=60.0, out=out, workers=2)
+    args = argparse.Namespace(comparison="example", scenario=PAPER, duration=60.0, out=out, workers=2, force=False)
     assert compare.main(args) == 0
-    assert not out.with_name("example.partial").exists()
+    assert [p.name for p in tmp_path.iterdir()] == ["example"]  # no partial directory left
     assert {p.name for p in out.iterdir()} == {"table.md", "table.csv", "cost.png", "output_error.png",
-                                               "trajectories.png", "meta.json"}
+                                               "trajectories.png", "meta.json", MANIFEST}
     rows = {r["case"]: r for r in csv.DictReader((out / "table.csv").open())}
     assert len(rows) == len(compare.EXPERIMENTS["example"].cases)
     fc, plain = float(rows["FC"]["final_cost"]), float(rows["RC autoencoder (paper)"]["final_cost"])

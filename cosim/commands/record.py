@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import os
 import socket
+import tempfile
 import time
 from pathlib import Path
 
@@ -29,28 +30,39 @@ def register(sub: argparse._SubParsersAction) -> None:
     g = p.add_mutually_exclusive_group(required=True)
     g.add_argument("--out", type=Path, help="write the whole run directory here")
     g.add_argument("--samples-dir", type=Path, help="only write the sample files here (launcher)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an earlier run directory of dmpc at --out (never other files)")
     p.set_defaults(func=main)
 
 
 def main(args: argparse.Namespace) -> int:
     from cosim.config import ConfigError, load_scenario
 
+    from cosim.outputs import check_directory
+
     s = load_scenario(args.config, args.overrides)
     opts = process_options(args)
+    if args.out is not None:
+        check_directory(args.out, args.force)
     if not 0 <= args.ident < max(1, opts.recorders):
         raise ConfigError(f"--id {args.ident}: the run has recorders 0..{opts.recorders - 1}")
     return run_recorder_process(s, opts, network_of(opts, s.n), ident=args.ident,
-                                out=args.out, samples_dir=args.samples_dir)
+                                out=args.out, samples_dir=args.samples_dir, force=args.force)
 
 
 def run_recorder_process(s, opts, network, ident: int = 0, out: Path | None = None,
-                         samples_dir: Path | None = None) -> int:
+                         samples_dir: Path | None = None, force: bool = False) -> int:
     from cosim.recorder import Recording, assemble_record
     from netem.dds import AGENT, SIM, DdsError, RecorderTap, Roster, RunStopped, clock
     from netem.messages import ReadyState
 
     terminate_on_sigterm()
-    work = Path(samples_dir) if samples_dir is not None else Path(str(out) + ".samples")
+    if samples_dir is not None:
+        work = Path(samples_dir)
+    else:  # a fresh sibling of the run directory, moved into it at the end
+        out = Path(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        work = Path(tempfile.mkdtemp(prefix=f"{out.name}.samples-", dir=out.parent))
     recording = Recording(work)
     tap = RecorderTap(Roster(s.n, max(1, opts.recorders)), ident, domain_id=opts.domain_id,
                       run_id=opts.run_id, network=network, on_sample=recording.add)
@@ -96,7 +108,7 @@ def run_recorder_process(s, opts, network, ident: int = 0, out: Path | None = No
 
         rec = assemble_record(s, reports, error=error)
         rec.extra["recorder"] = summary
-        write_run(rec, out, extra_files=files)
+        write_run(rec, out, extra_files=files, force=force)
         try:
             work.rmdir()
         except OSError:

@@ -12,7 +12,10 @@ from cosim.config import load_scenario
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("run", help="run a scenario and write its run directory")
     p.add_argument("config", help="scenario YAML file")
-    p.add_argument("--out", type=Path, help="run directory (default results/runs/<name>)")
+    p.add_argument("--out", type=Path, help="run directory, new or empty (default: results/runs/<name>, "
+                                            "or <name>-1, -2, ... if that exists)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an earlier run directory of dmpc at --out (never other files)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a field, e.g. --set codec.name=autoencoder (repeatable)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -22,9 +25,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 def main(args: argparse.Namespace) -> int:
     from cosim.runner import run_scenario
 
+    from cosim.outputs import check_directory, free_directory
+
     s = load_scenario(args.config, args.overrides)
-    out = args.out or Path("results") / "runs" / s.name
-    rec, path = run_scenario(s, out, progress=not args.quiet)
+    out = args.out or free_directory(Path("results") / "runs" / s.name)
+    check_directory(out, args.force)  # before the run, not after it
+    rec, path = run_scenario(s, out, progress=not args.quiet, force=args.force)
     sm = rec.summary()
     keys = ("complete", "steps", "final_cost", "final_position_error_m", "received_fraction",
             "wall_time_s", "real_time_factor")

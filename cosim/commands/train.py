@@ -8,6 +8,7 @@ import time
 from pathlib import Path
 
 from cosim.config import ConfigError
+from cosim.outputs import check_file
 
 DATA = Path("data") / "training" / "messages.parquet"
 #: issue 5 standards, printed beside the measured figures
@@ -32,6 +33,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     d.add_argument("--seed", type=int, default=0)
     d.add_argument("--workers", type=int, default=2, help="worker processes (default 2)")
     d.add_argument("--quiet", action="store_true", help="no progress bar")
+    d.add_argument("--force", action="store_true", help="overwrite an existing data file")
     d.set_defaults(func=main_data)
 
     f = tsub.add_parser("fit", help="train the autoencoder (torch) and export weights + model card")
@@ -50,6 +52,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="train and export the zero-exact pair E(u)-E(0), D(c+E(0))-D(E(0))")
     f.add_argument("--threads", type=int, default=1, help="torch threads (default 1: shared cores)")
     f.add_argument("--quiet", action="store_true")
+    f.add_argument("--force", action="store_true", help="overwrite an existing model card and weights")
     f.set_defaults(func=main_fit)
 
     c = tsub.add_parser("pca", help="fit the PCA baseline on the same training split")
@@ -57,6 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--out", type=Path, default=Path("data") / "models" / "pca.json")
     c.add_argument("--seed", type=int, default=0, help="split seed (same as fit's)")
     c.add_argument("--centred", action="store_true", help="subtract the mean (default: uncentred)")
+    c.add_argument("--force", action="store_true", help="overwrite an existing model card and weights")
     c.set_defaults(func=main_pca)
 
     s = tsub.add_parser("search", help="Optuna search over the paper's table of hyper-parameters")
@@ -88,6 +92,7 @@ def main_data(args: argparse.Namespace) -> int:
 
     if args.scenarios < 1 or args.workers < 1:
         raise ConfigError("--scenarios and --workers must be >= 1")
+    check_file(args.out, args.force)
     recipe = Recipe(scenarios=args.scenarios, seed=args.seed)
     bar = _bar("scenarios", args.scenarios, args.quiet)
     if bar is None:
@@ -107,6 +112,13 @@ def main_data(args: argparse.Namespace) -> int:
     return 0
 
 
+def _check_model_out(card: Path, force: bool) -> None:
+    """A model is a card and its weights beside it: neither may overwrite a file unasked."""
+    card = Path(card).with_suffix(".json")
+    for path in (card, card.with_suffix(".npz")):
+        check_file(path, force)
+
+
 def _load(path: Path):
     from cosim.training.data import DatasetError, load
 
@@ -120,6 +132,8 @@ def main_fit(args: argparse.Namespace) -> int:
     from cosim.training.fit import FitSettings, export, fit
     from cosim.training.mlp import Architecture
 
+    out = args.out or Path("data") / "models" / f"autoencoder_c{args.code_length}.json"
+    _check_model_out(out, args.force)
     ds = _load(args.data)
     try:
         arch = Architecture(encoder=args.encoder, code_length=args.code_length, decoder=args.decoder,
@@ -128,7 +142,6 @@ def main_fit(args: argparse.Namespace) -> int:
         raise ConfigError(str(err)) from None
     s = FitSettings(arch=arch, epochs=args.epochs, batch=args.batch, lr=args.lr, optimizer=args.optimizer,
                     seed=args.seed, zero_exact=args.zero_exact, threads=args.threads)
-    out = args.out or Path("data") / "models" / f"autoencoder_c{args.code_length}.json"
     bar = _bar("epochs", args.epochs, args.quiet)
     try:
         if bar is None:
@@ -157,6 +170,7 @@ def main_fit(args: argparse.Namespace) -> int:
 def main_pca(args: argparse.Namespace) -> int:
     from cosim.training.pca_fit import TABLE_LENGTHS, fit_and_export
 
+    _check_model_out(args.out, args.force)
     ds = _load(args.data)
     t0 = time.perf_counter()
     path, metrics = fit_and_export(ds, args.out, seed=args.seed, centred=args.centred, data_path=args.data)
@@ -171,6 +185,10 @@ def main_pca(args: argparse.Namespace) -> int:
 def main_search(args: argparse.Namespace) -> int:
     from cosim.training.search import run_search
 
+    out = Path(args.out)
+    if out.is_dir() and any(out.iterdir()) and not (out / "study.db").is_file():
+        raise ConfigError(f"--out {str(out)!r} is not empty and holds no study.db of an earlier search; "
+                          "give a new directory (re-running into a search directory adds trials)")
     ds = _load(args.data)
     summary = run_search(ds, args.out, trials=args.trials, timeout_s=args.timeout, max_epochs=args.max_epochs,
                          train_fraction=args.train_fraction, seed=args.seed, threads=args.threads)

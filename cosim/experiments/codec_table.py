@@ -28,6 +28,7 @@ from typing import Any, Optional
 import numpy as np
 
 from cosim.config import PROJECT_ROOT, ConfigError
+from cosim.outputs import mark_directory
 
 LENGTHS = (3, 5, 8, 10, 15)
 TASK_SEEDS = tuple(range(10))
@@ -154,6 +155,18 @@ def codec_rows(paths: dict[str, Path], lengths: list[int], variants: list[str]) 
 
 
 # -- main -----------------------------------------------------------------------------------
+def _check_out(out: Path) -> None:
+    """OUT is updated in place (its trained models are reused): it must be new, or written by dmpc."""
+    from cosim.outputs import MANIFEST, OutputError, check_directory
+
+    if out.is_dir() and any(out.iterdir()):
+        if not (out / MANIFEST).is_file():
+            raise OutputError(f"--out {str(out)!r} was not written by dmpc (it has no {MANIFEST}); "
+                              "refusing to write into it")
+    else:
+        check_directory(out)
+
+
 def main(args: argparse.Namespace) -> int:
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
@@ -162,6 +175,7 @@ def main(args: argparse.Namespace) -> int:
         lengths = [int(x) for x in args.lengths.split(",") if x.strip()]
     except ValueError:
         raise ConfigError(f"--lengths: expected comma-separated integers, got {args.lengths!r}") from None
+    _check_out(args.out)
     args.out.mkdir(parents=True, exist_ok=True)
     variants = [v.strip() for v in args.variants.split(",") if v.strip()]
     if not variants or any(v not in VARIANTS for v in variants):
@@ -191,6 +205,7 @@ def main(args: argparse.Namespace) -> int:
             "models": {k: str(v.relative_to(args.out)) if v.is_relative_to(args.out) else str(v)
                        for k, v in paths.items()}}
     (args.out / "meta.json").write_text(json.dumps(meta, indent=2) + "\n")
+    mark_directory(args.out)
     print((args.out / "table.md").read_text())
     print(f"{len(jobs)} runs in {meta['wall_time_s']:.0f} s; results: {args.out}")
     return 0 if all(r["complete"] for r in per_run) else 1

@@ -85,6 +85,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         p.add_argument("--duration", type=float, default=None, help="override duration_s")
         p.add_argument("--out", type=Path, default=PROJECT_ROOT / "results" / name)
         p.add_argument("--workers", type=int, default=2)
+        p.add_argument("--force", action="store_true", help="replace an earlier result of dmpc at --out")
         p.set_defaults(func=main, comparison=name)
 
 
@@ -101,12 +102,13 @@ def jobs(exp: Comparison, scenario: Path, duration: float | None) -> list[tuple[
 
 
 def main(args: argparse.Namespace) -> int:
-    from cosim.rundir import atomic_directory
+    from cosim.outputs import atomic_directory, check_directory
 
     exp = EXPERIMENTS[args.comparison]
+    check_directory(args.out, args.force)  # before hours of runs, not after
     t0 = time.perf_counter()
     results = run_batch(jobs(exp, args.scenario, args.duration), args.workers, f"{args.comparison} cases")
-    with atomic_directory(args.out) as tmp:
+    with atomic_directory(args.out, args.force) as tmp:
         rows = table_rows(results)
         write_tables(tmp, rows, exp.caption)
         plot_series(tmp / "cost.png", results, "cost", "cost J (agent 0's view)")

@@ -55,6 +55,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--parts", default="table,capacity,loss", help="which parts to run")
     p.add_argument("--out", type=Path, default=PROJECT_ROOT / "results" / "network")
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--force", action="store_true", help="replace an earlier result of dmpc at --out")
     p.set_defaults(func=main)
 
 
@@ -92,7 +93,7 @@ def jobs(base: dict, profile: dict, parts: list[str]) -> list[tuple[str, dict]]:
 
 
 def main(args: argparse.Namespace) -> int:
-    from cosim.rundir import atomic_directory
+    from cosim.outputs import atomic_directory, check_directory
 
     parts = [p.strip() for p in args.parts.split(",") if p.strip()]
     if not parts or any(p not in ("table", "capacity", "loss") for p in parts):
@@ -103,10 +104,11 @@ def main(args: argparse.Namespace) -> int:
     base = yaml.safe_load(args.scenario.read_text())
     if args.duration is not None:
         base["duration_s"] = args.duration
+    check_directory(args.out, args.force)  # before hours of runs, not after
     t0 = time.perf_counter()
     results = run_batch(jobs(base, yaml.safe_load(path.read_text()), parts), args.workers, "network runs")
     rows = [row(r) for r in results]
-    with atomic_directory(args.out) as tmp:
+    with atomic_directory(args.out, args.force) as tmp:
         write_runs(tmp / "runs.csv", rows)
         (tmp / "table.md").write_text(report(rows, args.profile))
         if "capacity" in parts:
