@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 FMU_STAMP := fmus/build/.stamp.json
 fmus: $(FMU_STAMP)
 
-$(FMU_STAMP): $(STAMP) $(wildcard fmus/*.mo fmus/templates/*) cosim/plants/modelica.py cosim/plants/fmugen.py
+$(FMU_STAMP): $(STAMP) $(wildcard fmus/*.mo fmus/templates/*) fmus/modelica.py fmus/codegen.py fmus/builder.py
 	$(BIN)/dmpc fmu build
 	touch $@
 

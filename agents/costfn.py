@@ -22,6 +22,7 @@ import casadi as ca
 import numpy as np
 
 from agents.formation import n_parameters, predict, trajectory_cost
+from dmpc.errors import RunError
 
 # Bump when the generated code changes meaning, so stale caches are not reused.
 _CODEGEN_VERSION = "4"
@@ -54,7 +55,7 @@ CASADI_SYMBOL_EXPORT int dmpc_convex(const double* z0, const double* u, const do
 """
 
 
-class CostError(RuntimeError):
+class CostError(RunError):
     """The cost could not be generated, compiled or evaluated."""
 
 

@@ -27,9 +27,10 @@ from typing import Callable, Iterable, Protocol, Union
 
 from agents.settings import ControllerSettings, PolicySettings
 from netem.messages import Candidate
+from dmpc.errors import RunError
 
 
-class CommunicationTimeout(TimeoutError):
+class CommunicationTimeout(RunError, TimeoutError):
     """A waiting agent did not hear from every peer within ``policy.max_wait_s``."""
 
 

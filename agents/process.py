@@ -31,9 +31,10 @@ import numpy as np
 from agents.agent import Agent
 from agents.policies import CandidateSource, Inbox, Policy
 from netem.messages import Candidate, Input, Pose
+from dmpc.errors import RunError
 
 
-class PoseTimeout(TimeoutError):
+class PoseTimeout(RunError, TimeoutError):
     """The poses of the next step did not arrive within the bound."""
 
 

@@ -43,7 +43,7 @@ def main() -> int:
 
     import torch
 
-    from cosim.training.mlp import TorchAutoencoder
+    from training.mlp import TorchAutoencoder
 
     torch.set_num_threads(1)
     rng = np.random.default_rng(0)

@@ -22,7 +22,7 @@ import numpy as np
 
 from cosim.plants.exact import ExactUnicyclePlant
 from cosim.plants.fmu import FmuPlant
-from cosim.plants.fmubuild import build_all, fmu_path
+from fmus.builder import build_all, fmu_path
 from cosim.plants.settings import FmuPlantSettings
 
 N, STEPS, DT = 6, 1800, 0.25

@@ -1,7 +1,10 @@
 """The ``dmpc`` command line. Each sub-command lives in a module of :mod:`cosim.commands`.
 
 Exit codes: 0 success, 1 the run failed or ended incomplete, 2 invalid input
-(configuration, file, arguments) with one message naming the problem.
+(configuration, file, arguments) with one message naming the problem, 130
+interrupted. Every error the project raises on purpose is a
+:class:`dmpc.errors.DmpcError` carrying its exit code; this is the one place that
+turns them into messages and exit codes.
 """
 
 from __future__ import annotations
@@ -11,8 +14,7 @@ import importlib
 import logging
 import sys
 
-from agents.codecs import CodecError
-from cosim.config import ConfigError
+from dmpc.errors import DmpcError
 
 #: modules with a ``register(subparsers)`` function, in help order
 COMMANDS = (
@@ -37,9 +39,12 @@ def main(argv: list[str] | None = None) -> int:
                         format="%(levelname)s %(name)s: %(message)s")
     try:
         return int(args.func(args) or 0)
-    except (ConfigError, CodecError) as err:  # bad scenario, file or model: named, exit 2
-        print(f"dmpc: invalid input: {err}", file=sys.stderr)
-        return 2
+    except DmpcError as err:
+        print(f"dmpc: {err.kind}: {err}", file=sys.stderr)
+        return err.exit_code
+    except KeyboardInterrupt:
+        print("dmpc: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -22,13 +22,10 @@ from agents.settings import (
 )
 from cosim.plants.settings import DEFAULT_FMU, ExactPlantSettings, FmuPlantSettings, plant_kind
 from netem.settings import NetworkProfile
+from dmpc.errors import ConfigError
 
 #: repository root: shipped scenarios, network profiles and models live below it
 PROJECT_ROOT = Path(__file__).resolve().parents[1]
-
-
-class ConfigError(ValueError):
-    """A scenario is invalid; the message names the field (dotted path) and the problem."""
 
 
 PlantSettings = Annotated[Union[Annotated[ExactPlantSettings, Tag("exact_unicycle")],

@@ -27,9 +27,10 @@ import numpy as np
 
 from cosim.plants import Plant
 from netem.messages import Input, Pose
+from dmpc.errors import RunError
 
 
-class InputTimeout(TimeoutError):
+class InputTimeout(RunError, TimeoutError):
     """Lockstep: not every robot's input of step k arrived within the bound."""
 
 

@@ -63,6 +63,7 @@ from netem.messages import (
 )
 from netem.settings import NetworkProfile
 from netem.wire import decode, encode
+from dmpc.errors import RunError
 
 try:  # raw samples: (bytes, info) in, bytes out -- the payload size for free, our fast CDR path
     from cyclonedds._clayer import ddspy_take as _ddspy_take
@@ -82,7 +83,7 @@ def clock() -> float:
     return time.monotonic()
 
 
-class DdsError(RuntimeError):
+class DdsError(RunError):
     """Setting up or using DDS failed; the message names the process and the cause."""
 
 
@@ -90,7 +91,7 @@ class HandshakeTimeout(DdsError, TimeoutError):
     """A process did not see the peers it needs within the start-up bound."""
 
 
-class RunStopped(Exception):
+class RunStopped(RunError):
     """The run was stopped (STOP command or a failed peer) while this process waited."""
 
     def __init__(self, reason: str, source: str):

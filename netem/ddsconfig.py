@@ -25,6 +25,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
+from dmpc.errors import ConfigError
 
 #: Cyclone's default port mapping allows domain ids 0..232
 MAX_DOMAIN_ID = 232
@@ -32,7 +33,7 @@ _IFACE = re.compile(r"^[A-Za-z0-9_.:-]{1,15}$")
 _HOST = re.compile(r"^[A-Za-z0-9]([A-Za-z0-9.-]{0,251}[A-Za-z0-9])?$")
 
 
-class DdsConfigError(ValueError):
+class DdsConfigError(ConfigError):
     """A DDS network setting is invalid (names the setting and the value)."""
 
 

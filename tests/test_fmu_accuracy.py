@@ -14,7 +14,7 @@ from scipy.integrate import solve_ivp
 
 from cosim.plants.exact import ExactUnicyclePlant
 from cosim.plants.fmu import FmuPlant
-from cosim.plants.fmubuild import build_all, fmu_path
+from fmus.builder import build_all, fmu_path
 from cosim.plants.settings import FmuPlantSettings
 
 pytestmark = pytest.mark.fmu

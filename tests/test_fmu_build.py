@@ -11,7 +11,7 @@ import pytest
 from fmpy import read_model_description, simulate_fmu
 from fmpy.validation import validate_fmu
 
-from cosim.plants.fmubuild import SHIPPED, build_all, digest, fmu_path
+from fmus.builder import SHIPPED, build_all, digest, fmu_path
 
 pytestmark = pytest.mark.fmu
 

@@ -8,7 +8,7 @@ import yaml
 
 from cosim.config import PROJECT_ROOT, load_scenario, validate_scenario
 from cosim.engines.inproc import run_inproc
-from cosim.plants.fmubuild import build_all
+from fmus.builder import build_all
 from cosim.plants.settings import FmuPlantSettings
 
 pytestmark = pytest.mark.fmu

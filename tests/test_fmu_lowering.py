@@ -1,4 +1,4 @@
-"""Modelica -> explicit ODE (cosim.plants.modelica): rumoca's DAE solved for ẋ and z.
+"""Modelica -> explicit ODE (fmus.modelica): rumoca's DAE solved for ẋ and z.
 
 No FMU is built here; the lowered CasADi functions are checked against the paper's
 equations written out by hand, and unsupported models are refused with a reason.
@@ -15,7 +15,7 @@ import pytest
 pytest.importorskip("rumoca")
 
 from cosim.config import PROJECT_ROOT  # noqa: E402
-from cosim.plants.modelica import ModelicaError, causalise, lower  # noqa: E402
+from fmus.modelica import ModelicaError, causalise, lower  # noqa: E402
 
 FMUS = PROJECT_ROOT / "fmus"
 

@@ -22,7 +22,7 @@ from cosim.config import PROJECT_ROOT, ConfigError, validate_scenario
 from cosim.engines.inproc import run_inproc
 from cosim.plants import PlantError, make_plant
 from cosim.plants.fmu import FmuCallError, FmuMismatchError, FmuPlant
-from cosim.plants.fmubuild import build_all, build_model, fmu_path
+from fmus.builder import build_all, build_model, fmu_path
 from cosim.plants.settings import FmuPlantSettings
 from cosim.rundir import write_run
 

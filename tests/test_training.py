@@ -11,22 +11,23 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from agents.codecs import AutoencoderCodec, PCACodec  # noqa: E402
-from cosim.training import data as tdata  # noqa: E402
-from cosim.training.fit import FitSettings, export, fit, normalise, split_by_scenario, with_arch  # noqa: E402
-from cosim.training.mlp import Architecture, FlatMLP, ReconstructionLoss, TorchAutoencoder  # noqa: E402
-from cosim.training.pca_fit import fit_and_export  # noqa: E402
+from cosim.experiments import training_data as tgen  # noqa: E402
+from training import dataset as tdata  # noqa: E402
+from training.fit import FitSettings, export, fit, normalise, split_by_scenario, with_arch  # noqa: E402
+from training.mlp import Architecture, FlatMLP, ReconstructionLoss, TorchAutoencoder  # noqa: E402
+from training.pca import fit_and_export  # noqa: E402
 
 H = 20
 LOWER = np.array([-0.4, -math.pi / 8])
 UPPER = np.array([0.4, math.pi / 8])
-SMALL = tdata.Recipe(scenarios=6, seed=3, duration_s=10.0)
+SMALL = tgen.Recipe(scenarios=6, seed=3, duration_s=10.0)
 
 
 @pytest.fixture(scope="module")
 def small(tmp_path_factory):
     """Six 10-s training scenarios: 6 x 40 steps x 3 iterations x 2 robots = 1440 candidates."""
     path = tmp_path_factory.mktemp("data") / "small.parquet"
-    tdata.generate(SMALL, path, workers=1)
+    tgen.generate(SMALL, path, workers=1)
     return path, tdata.load(path)
 
 
@@ -45,7 +46,7 @@ def test_data_file_holds_every_candidate_with_its_scenario(small):
 
 def test_scenarios_are_seeded_and_independent_of_the_worker_split(small):
     _, ds = small
-    s1, k1, p1, u1, _ = tdata.record_scenario(SMALL, 4)
+    s1, k1, p1, u1, _ = tgen.record_scenario(SMALL, 4)
     assert np.array_equal(u1, ds.u[ds.scenario == 4])  # recomputed alone == recorded in the batch
     doc = SMALL.scenario_doc(4)
     assert doc["plant"] == {"model": "exact_unicycle"} and doc["formation"]["goal"] == {"x": 0.0, "y": 0.0, "theta": 0.0}
@@ -160,7 +161,7 @@ def test_pca_fit_on_the_training_split(small, tmp_path):
 
 
 def test_search_stores_and_plots_its_trials(small, tmp_path):
-    from cosim.training.search import SPACE, run_search
+    from training.search import SPACE, run_search
 
     _, ds = small
     summary = run_search(ds, tmp_path / "search", trials=2, max_epochs=1, seed=0)

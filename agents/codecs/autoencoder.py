@@ -1,6 +1,6 @@
 """The learned autoencoder codec (paper section 4), inference in numpy only.
 
-Encoder and decoder are small MLPs trained by :mod:`cosim.training` on recorded
+Encoder and decoder are small MLPs trained by :mod:`training` on recorded
 candidates normalised by the input bounds, x = (u - mid)/half ∈ [-1, 1]^{2H}.
 Layer l computes a_l(W_l h + b_l); the normalisation is folded into the first
 encoder and the last decoder layer at load time, so a message costs six small

@@ -6,9 +6,10 @@ import math
 from abc import ABC, abstractmethod
 
 import numpy as np
+from dmpc.errors import InvalidInput
 
 
-class CodecError(ValueError):
+class CodecError(InvalidInput, ValueError):
     """A message cannot be decoded: wrong codec id, wrong length, non-finite values."""
 
 

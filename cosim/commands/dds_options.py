@@ -69,15 +69,11 @@ def process_options(args: argparse.Namespace) -> ProcessOptions:
 
 
 def network_of(opts: ProcessOptions, n_agents: int):
-    """The DDS network settings, invalid ones as ConfigError (exit code 2)."""
-    from cosim.config import ConfigError
-    from netem.ddsconfig import DdsConfigError, check_domain_id
+    """The DDS network settings (invalid ones raise DdsConfigError, a ConfigError: exit code 2)."""
+    from netem.ddsconfig import check_domain_id
 
-    try:
-        check_domain_id(opts.domain_id)
-        return opts.network(n_agents)
-    except DdsConfigError as err:
-        raise ConfigError(str(err)) from None
+    check_domain_id(opts.domain_id)
+    return opts.network(n_agents)
 
 
 def terminate_on_sigterm() -> None:

@@ -19,7 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     fsub = p.add_subparsers(dest="fmu_command", required=True, metavar="ACTION")
     b = fsub.add_parser("build", help="build fmus/*.mo into fmus/build/ (FMI 2.0 and 3.0), when stale")
     b.add_argument("--force", action="store_true", help="rebuild even when up to date")
-    b.add_argument("--out", type=Path, help="build directory (default fmus/build)")
+    b.add_argument("--out", type=Path, help="build directory (default: fmus/build in a source checkout, "
+                                            "else $DMPC_FMU_DIR or ~/.cache/dmpc-cosim/fmus)")
     b.set_defaults(func=build_main)
     c = fsub.add_parser("check", help="print an FMU's variables and whether it fits the plant interface")
     c.add_argument("path", help="the .fmu file")
@@ -30,19 +31,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 def build_main(args: argparse.Namespace) -> int:
     from rich.console import Console
 
-    from cosim.plants import fmubuild
-    from cosim.plants.fmugen import FmuBuildError
-    from cosim.plants.modelica import ModelicaError
+    from fmus.builder import build_all
 
     console = Console(stderr=True)
-    out = args.out or fmubuild.BUILD_DIR
-    try:
-        with console.status("building FMUs") as status:
-            built = fmubuild.build_all(force=args.force, build_dir=out,
-                                       progress=lambda m: status.update(f"building {m} (FMI 2.0 and 3.0)"))
-    except (ModelicaError, FmuBuildError) as err:
-        print(f"dmpc: fmu build failed: {err}", file=sys.stderr)
-        return 1
+    with console.status("building FMUs") as status:
+        built = build_all(force=args.force, build_dir=args.out,
+                          progress=lambda m: status.update(f"building {m} (FMI 2.0 and 3.0)"))
     for b in built:
         what = "built     " if b.rebuilt else "up to date"
         print(f"{what}  FMI {b.fmi}.0  {_rel(b.path)}")

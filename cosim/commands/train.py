@@ -88,7 +88,7 @@ def _bar(label: str, total: int, quiet: bool):
 
 
 def main_data(args: argparse.Namespace) -> int:
-    from cosim.training.data import Recipe, generate
+    from cosim.experiments.training_data import Recipe, generate
 
     if args.scenarios < 1 or args.workers < 1:
         raise ConfigError("--scenarios and --workers must be >= 1")
@@ -119,22 +119,14 @@ def _check_model_out(card: Path, force: bool) -> None:
         check_file(path, force)
 
 
-def _load(path: Path):
-    from cosim.training.data import DatasetError, load
-
-    try:
-        return load(path)
-    except DatasetError as err:
-        raise ConfigError(str(err)) from None
-
-
 def main_fit(args: argparse.Namespace) -> int:
-    from cosim.training.fit import FitSettings, export, fit
-    from cosim.training.mlp import Architecture
+    from training.dataset import load
+    from training.fit import FitSettings, export, fit
+    from training.mlp import Architecture
 
     out = args.out or Path("data") / "models" / f"autoencoder_c{args.code_length}.json"
     _check_model_out(out, args.force)
-    ds = _load(args.data)
+    ds = load(args.data)
     try:
         arch = Architecture(encoder=args.encoder, code_length=args.code_length, decoder=args.decoder,
                             activation=args.activation, inputs=ds.u.shape[1])
@@ -168,10 +160,11 @@ def main_fit(args: argparse.Namespace) -> int:
 
 
 def main_pca(args: argparse.Namespace) -> int:
-    from cosim.training.pca_fit import TABLE_LENGTHS, fit_and_export
+    from training.dataset import load
+    from training.pca import TABLE_LENGTHS, fit_and_export
 
     _check_model_out(args.out, args.force)
-    ds = _load(args.data)
+    ds = load(args.data)
     t0 = time.perf_counter()
     path, metrics = fit_and_export(ds, args.out, seed=args.seed, centred=args.centred, data_path=args.data)
     print(f"PCA fitted on {len(ds)} samples' training split in {time.perf_counter() - t0:.1f} s")
@@ -183,13 +176,14 @@ def main_pca(args: argparse.Namespace) -> int:
 
 
 def main_search(args: argparse.Namespace) -> int:
-    from cosim.training.search import run_search
+    from training.dataset import load
+    from training.search import run_search
 
     out = Path(args.out)
     if out.is_dir() and any(out.iterdir()) and not (out / "study.db").is_file():
         raise ConfigError(f"--out {str(out)!r} is not empty and holds no study.db of an earlier search; "
                           "give a new directory (re-running into a search directory adds trials)")
-    ds = _load(args.data)
+    ds = load(args.data)
     summary = run_search(ds, args.out, trials=args.trials, timeout_s=args.timeout, max_epochs=args.max_epochs,
                          train_fraction=args.train_fraction, seed=args.seed, threads=args.threads)
     print(json.dumps(summary["best"], indent=None))

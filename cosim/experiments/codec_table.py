@@ -94,8 +94,8 @@ VARIANTS = {"paper": False, "zero_exact": True}
 
 
 def _train_one(job: tuple[str, int, int, bool, str]) -> str:
-    from cosim.training.data import load
-    from cosim.training.fit import FitSettings, export, fit, with_arch
+    from training.dataset import load
+    from training.fit import FitSettings, export, fit, with_arch
 
     data, k, epochs, zero_exact, out = job
     ds = load(Path(data), verify=False)  # verified once by the parent
@@ -105,8 +105,8 @@ def _train_one(job: tuple[str, int, int, bool, str]) -> str:
 
 
 def ensure_models(args: argparse.Namespace, lengths: list[int], variants: list[str]) -> dict[str, Path]:
-    from cosim.training.data import DatasetError, load
-    from cosim.training.pca_fit import fit_and_export
+    from training.dataset import DatasetError, load
+    from training.pca import fit_and_export
 
     models = args.out / "models"
     paths = {f"{v}{k}": models / f"autoencoder_{v}_c{k}.json" for v in variants for k in lengths}

@@ -5,9 +5,10 @@ from __future__ import annotations
 from typing import Protocol
 
 import numpy as np
+from dmpc.errors import RunError
 
 
-class PlantError(RuntimeError):
+class PlantError(RunError):
     """The plant failed (an FMU call returned an error, a model diverged)."""
 
 

@@ -3,7 +3,7 @@
 Principal directions of the normalised candidates x = (u - mid)/half from the
 eigen-decomposition of the 2H × 2H second-moment matrix (uncentred, the default:
 then u = 0 has code 0 and decodes to exactly 0) or covariance (``centred``).
-The same scenario split as :mod:`cosim.training.fit`, so test MSEs compare.
+The same scenario split as :mod:`training.fit`, so test MSEs compare.
 """
 
 from __future__ import annotations
@@ -16,8 +16,8 @@ from typing import Any, Optional
 import numpy as np
 
 from agents.codecs.modelfile import write_model
-from cosim.training.data import Dataset
-from cosim.training.fit import LOWER, UPPER, normalise, split_by_scenario
+from training.dataset import Dataset
+from training.fit import LOWER, UPPER, normalise, split_by_scenario
 
 TABLE_LENGTHS = (3, 5, 8, 10, 15)
 

@@ -1,8 +1,9 @@
-"""The build step behind ``make fmus`` / ``dmpc fmu build``: shipped Modelica models -> fmus/build/.
+"""The build step behind ``make fmus`` / ``dmpc fmu build``: shipped Modelica models -> built FMUs.
 
-Each model is built for FMI 2.0 (``fmus/build/<Model>.fmu``) and FMI 3.0
-(``fmus/build/fmi3/<Model>.fmu``), validated with ``fmpy.validation.validate_fmu``
-(a build with any problem fails), and recorded in ``fmus/build/.stamp.json`` with
+Each model is built for FMI 2.0 (``<build>/<Model>.fmu``) and FMI 3.0
+(``<build>/fmi3/<Model>.fmu``; ``<build>`` is :func:`fmus.build_dir`), validated with
+``fmpy.validation.validate_fmu`` (a build with any problem fails), and recorded in
+``<build>/.stamp.json`` with
 a digest of everything it was made from: its ``.mo`` file, the C templates, the
 generator modules and the versions of rumoca, CasADi, fmpy and gcc. A model whose
 digest is unchanged and whose FMUs exist is not rebuilt.
@@ -19,24 +20,10 @@ from importlib import metadata
 from pathlib import Path
 from typing import Callable, Optional
 
-from cosim.config import PROJECT_ROOT
-from cosim.plants import fmugen, modelica
+from fmus import FMI_VERSIONS, SHIPPED, build_dir as default_build_dir, fmu_path
+from fmus import codegen, modelica
 
-FMU_SOURCES = PROJECT_ROOT / "fmus"
-BUILD_DIR = FMU_SOURCES / "build"
-STAMP = BUILD_DIR / ".stamp.json"
-
-#: the shipped plant models: name -> Modelica file (model name = file stem)
-SHIPPED = {
-    "Unicycle": FMU_SOURCES / "Unicycle.mo",
-    "DiffDriveRobot": FMU_SOURCES / "DiffDriveRobot.mo",
-}
-FMI_VERSIONS = (2, 3)
-
-
-def fmu_path(model: str, fmi: int = 2, build_dir: Path = BUILD_DIR) -> Path:
-    """Where the build puts ``model`` for FMI ``fmi``."""
-    return build_dir / f"{model}.fmu" if fmi == 2 else build_dir / f"fmi{fmi}" / f"{model}.fmu"
+STAMP = ".stamp.json"
 
 
 @dataclass(frozen=True)
@@ -65,7 +52,7 @@ def digest(source: Path) -> str:
     """Digest of one model's build inputs."""
     h = hashlib.sha256(_versions().encode())
     here = Path(__file__).resolve().parent
-    files = [source, *sorted(fmugen.TEMPLATES.glob("*")), here / "modelica.py", here / "fmugen.py"]
+    files = [source, *sorted(codegen.TEMPLATES.glob("*")), here / "modelica.py", here / "codegen.py"]
     for f in files:
         h.update(f.name.encode())
         h.update(f.read_bytes())
@@ -79,28 +66,30 @@ def _read_stamp(path: Path) -> dict:
         return {}
 
 
-def build_model(model: str, source: Path, build_dir: Path = BUILD_DIR,
-                fmi_versions=FMI_VERSIONS, rtol: float = fmugen.RTOL_DEFAULT) -> list[Path]:
+def build_model(model: str, source: Path, build_dir: Optional[Path] = None,
+                fmi_versions=FMI_VERSIONS, rtol: float = codegen.RTOL_DEFAULT) -> list[Path]:
     """Lower ``source`` once and build + validate its FMU for each FMI version."""
     from fmpy.validation import validate_fmu
 
+    build_dir = default_build_dir() if build_dir is None else Path(build_dir)
     m = modelica.lower(source, model)
-    tool = f"dmpc-cosim fmugen ({_packages()})"
+    tool = f"dmpc-cosim fmus.codegen ({_packages()})"
     out = []
     for fmi in fmi_versions:
-        path = fmugen.build_fmu(m, fmi, fmu_path(model, fmi, build_dir), rtol=rtol, tool=tool)
+        path = codegen.build_fmu(m, fmi, fmu_path(model, fmi, build_dir), rtol=rtol, tool=tool)
         problems = validate_fmu(str(path))
         if problems:
             path.unlink()
-            raise fmugen.FmuBuildError(f"{path.name} (FMI {fmi}) fails validation: " + "; ".join(problems))
+            raise codegen.FmuBuildError(f"{path.name} (FMI {fmi}) fails validation: " + "; ".join(problems))
         out.append(path)
     return out
 
 
-def build_all(force: bool = False, build_dir: Path = BUILD_DIR,
+def build_all(force: bool = False, build_dir: Optional[Path] = None,
               progress: Optional[Callable[[str], None]] = None) -> list[Built]:
     """Build every shipped model that is missing or stale; returns what exists afterwards."""
-    stamp_path = build_dir / STAMP.name
+    build_dir = default_build_dir() if build_dir is None else Path(build_dir)
+    stamp_path = build_dir / STAMP
     stamp = _read_stamp(stamp_path)
     done: list[Built] = []
     for model, source in SHIPPED.items():

@@ -25,8 +25,8 @@ import torch
 
 from agents.codecs.modelfile import bounds_scaling, write_model
 from agents.settings import Bounds
-from cosim.training.data import Dataset
-from cosim.training.mlp import Architecture, FlatMLP, ReconstructionLoss, set_threads
+from training.dataset import Dataset
+from training.mlp import Architecture, FlatMLP, ReconstructionLoss, set_threads
 
 #: the input bounds the recipe's controller uses (normalisation of the data)
 BOUNDS = Bounds()

@@ -12,7 +12,7 @@ its FMI 3.0 one ignores start values given by parameters (the initial pose).
 
 :func:`lower` solves the residuals for (ẋ, z) symbolically (:func:`causalise`:
 block-triangular order, each block affine in its own unknowns) and hands
-:mod:`cosim.plants.fmugen` four CasADi functions: calculated parameters, initial
+:mod:`fmus.codegen` four CasADi functions: calculated parameters, initial
 states, ẋ and z.
 """
 
@@ -26,8 +26,10 @@ from typing import Any, Optional
 
 import casadi as ca
 
+from dmpc.errors import BuildError
 
-class ModelicaError(ValueError):
+
+class ModelicaError(BuildError, ValueError):
     """A Modelica model cannot be turned into an FMU by this generator; the message says why."""
 
 
