@@ -66,8 +66,8 @@ class Agent:
         """Iteration p: compute, encode and return the own candidate message."""
         self._own = self.opt.propose()
         self.stats.sent += 1
-        return Candidate(sender=self.i, k=self.k, p=p, codec=self.codec.id,
-                         code=self.codec.pack(self._own))
+        return Candidate(sender=self.i, k=self.k, p=p, codec=self.codec.wire_id,
+                         model=self.codec.fingerprint, code=self.codec.pack(self._own))
 
     def receive(self, p: int, inbox: Mapping[int, Candidate]) -> None:
         """Finish iteration p with the newest message per peer (the policy chose them).
@@ -89,7 +89,7 @@ class Agent:
         fresh = msg is not None and msg.k == self.k and (prev is None or msg.p > prev[0])
         if fresh:
             try:
-                prev = self._used[j] = (msg.p, self.codec.unpack(msg.codec, bytes(msg.code)))
+                prev = self._used[j] = (msg.p, self.codec.unpack(msg.codec, msg.model, bytes(msg.code)))
             except CodecError as err:
                 fresh = False
                 self.stats.rejected += 1

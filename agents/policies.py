@@ -26,8 +26,8 @@ from dataclasses import dataclass
 from typing import Callable, Iterable, Protocol, Union
 
 from agents.settings import ControllerSettings, PolicySettings
-from netem.messages import Candidate
 from dmpc.errors import RunError
+from netem.messages import Candidate
 
 
 class CommunicationTimeout(RunError, TimeoutError):

@@ -30,8 +30,8 @@ import numpy as np
 
 from agents.agent import Agent
 from agents.policies import CandidateSource, Inbox, Policy
-from netem.messages import Candidate, Input, Pose
 from dmpc.errors import RunError
+from netem.messages import Candidate, Input, Pose
 
 
 class PoseTimeout(RunError, TimeoutError):

@@ -57,7 +57,7 @@ def main() -> int:
     numpy_us = per_call_us(lambda u: ae.decode(ae.encode(u)), msgs)
     rows.append(("autoencoder numpy encode+decode (float64)", numpy_us))
     rows.append(("autoencoder numpy pack+unpack, float16 wire (agent path)",
-                 per_call_us(lambda u: ae16.unpack(ae16.id, ae16.pack(u)), msgs)))
+                 per_call_us(lambda u: ae16.unpack(ae16.wire_id, ae16.fingerprint, ae16.pack(u)), msgs)))
     for dtype in (torch.float64, torch.float32):
         tm = TorchAutoencoder(card, arrays, 20, dtype=dtype).eval()
         tmsgs = [torch.from_numpy(u.reshape(-1)).to(dtype) for u in msgs]
@@ -72,7 +72,7 @@ def main() -> int:
         pca = PCACodec.from_file(None, 20, LOWER, UPPER, 10)
         rows.append(("PCA k=10 numpy encode+decode", per_call_us(lambda u: pca.decode(pca.encode(u)), msgs)))
     q = UniformQuantizer(20, LOWER, UPPER, 8)
-    rows.append(("uniform 8-bit pack+unpack", per_call_us(lambda u: q.unpack(q.id, q.pack(u)), msgs)))
+    rows.append(("uniform 8-bit pack+unpack", per_call_us(lambda u: q.unpack(q.wire_id, q.fingerprint, q.pack(u)), msgs)))
 
     print(f"model {resolve(args.model, 'autoencoder.json')} ({ae.id}), {args.messages} messages, best of 5 passes")
     for name, us in rows:

@@ -63,7 +63,7 @@ ECHO = textwrap.dedent("""
         from cyclonedds.sub import DataReader
         from cyclonedds.topic import Topic
         from netem.ddsconfig import DdsNetwork
-        from netem.messages import DATA_QOS, Candidate
+        from netem.dds_types import DATA_QOS, Candidate
         dom = Domain(domain, DdsNetwork.loopback().xml()); dp = DomainParticipant(domain)
         t_ping, t_pong = Topic(dp, "ping", Candidate), Topic(dp, "pong", Candidate)
         r, w = DataReader(dp, t_ping, DATA_QOS), DataWriter(dp, t_pong, DATA_QOS)
@@ -73,7 +73,7 @@ ECHO = textwrap.dedent("""
             ws.wait(int(5e9))
             for m in r.take(16):
                 if m.sample_info.valid_data:
-                    w.write(Candidate(sender=1, k=m.k, p=0, codec=m.codec, code=m.code)); done += 1
+                    w.write(Candidate(sender=1, k=m.k, p=0, codec=m.codec, model=m.model, code=m.code)); done += 1
         time.sleep(0.5)
     else:
         from netem.dds import AgentTransport, Roster
@@ -83,14 +83,13 @@ ECHO = textwrap.dedent("""
         done = 0
         while done < rounds:
             for m in tr.poll_candidates(5.0):
-                tr.publish_candidate(Candidate(sender=1, k=m.k, p=0, codec=m.codec, code=m.code)); done += 1
+                tr.publish_candidate(Candidate(sender=1, k=m.k, p=0, codec=m.codec, model=m.model, code=m.code)); done += 1
         tr.flush(2.0); tr.sleep(0.5); tr.close()
 """)
 
 
 def ping_pong(mode: str, domain: int, rounds: int) -> np.ndarray:
     """Round-trip times (s) of ``rounds`` candidates to an echo process and back."""
-    from netem.messages import Candidate
 
     echo = subprocess.Popen([sys.executable, "-c", ECHO, mode, str(domain), str(rounds + 100)])
     code = bytes(320)
@@ -103,8 +102,8 @@ def ping_pong(mode: str, domain: int, rounds: int) -> np.ndarray:
             from cyclonedds.sub import DataReader
             from cyclonedds.topic import Topic
 
+            from netem.dds_types import DATA_QOS, Candidate
             from netem.ddsconfig import DdsNetwork
-            from netem.messages import DATA_QOS
 
             dom = Domain(domain, DdsNetwork.loopback().xml())
             dp = DomainParticipant(domain)
@@ -117,7 +116,7 @@ def ping_pong(mode: str, domain: int, rounds: int) -> np.ndarray:
                 time.sleep(0.01)
             for k in range(rounds + 100):
                 t = time.perf_counter()
-                w.write(Candidate(sender=0, k=k, p=0, codec="identity/float64", code=code))
+                w.write(Candidate(sender=0, k=k, p=0, codec=1, model=0, code=code))
                 got = False
                 while not got:
                     ws.wait(int(5e9))
@@ -126,6 +125,7 @@ def ping_pong(mode: str, domain: int, rounds: int) -> np.ndarray:
             del w, r, ws, dp, dom
         else:
             from netem.dds import AgentTransport, Roster
+            from netem.messages import Candidate
             from netem.settings import NetworkProfile
 
             tr = AgentTransport(0, Roster(2, 0), profile=NetworkProfile(), domain_id=domain, run_id="pp")
@@ -138,7 +138,7 @@ def ping_pong(mode: str, domain: int, rounds: int) -> np.ndarray:
                 # see the same load of the shared cores; odd blocks are the emulated ones
                 tr._cand.em = emulator if (k // BLOCK) % 2 else None
                 t = time.perf_counter()
-                tr.publish_candidate(Candidate(sender=0, k=k, p=0, codec="identity/float64", code=code))
+                tr.publish_candidate(Candidate(sender=0, k=k, p=0, codec=1, model=0, code=code))
                 got = False
                 while not got:
                     got = any(m.k == k for m in tr.poll_candidates(5.0))

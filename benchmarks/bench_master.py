@@ -22,8 +22,8 @@ import numpy as np
 
 from cosim.plants.exact import ExactUnicyclePlant
 from cosim.plants.fmu import FmuPlant
-from fmus.builder import build_all, fmu_path
 from cosim.plants.settings import FmuPlantSettings
+from fmus.builder import build_all, fmu_path
 
 N, STEPS, DT = 6, 1800, 0.25
 BAR_US = 50.0

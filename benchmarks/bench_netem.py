@@ -47,7 +47,7 @@ def per_message_us(fn, n: int, repeats: int = 5) -> float:
 def measure(n: int) -> tuple[float, dict[str, float]]:
     """(baseline µs/message, {profile: µs/message through the emulation})."""
     topo = lambda topic, src: [f"agent{i}" for i in range(4) if f"agent{i}" != src]  # noqa: E731
-    data = [encode(Candidate(sender=j % 3 + 1, k=j // 9, p=j % 3, codec="identity/float64", code=bytes(320)))
+    data = [encode(Candidate(sender=j % 3 + 1, k=j // 9, p=j % 3, codec=1, model=0, code=bytes(320)))
             for j in range(n)]
     senders = [f"agent{j % 3 + 1}" for j in range(n)]
 

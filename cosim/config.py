@@ -13,16 +13,10 @@ from typing import Annotated, Any, Literal, Union
 import yaml
 from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, ValidationError, model_validator
 
-from agents.settings import (
-    CodecSettings,
-    ControllerSettings,
-    FormationSettings,
-    PolicySettings,
-    Pose,
-)
+from agents.settings import CodecSettings, ControllerSettings, FormationSettings, PolicySettings, Pose
 from cosim.plants.settings import DEFAULT_FMU, ExactPlantSettings, FmuPlantSettings, plant_kind
-from netem.settings import NetworkProfile
 from dmpc.errors import ConfigError
+from netem.settings import NetworkProfile
 
 #: repository root: shipped scenarios, network profiles and models live below it
 PROJECT_ROOT = Path(__file__).resolve().parents[1]

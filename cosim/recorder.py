@@ -44,7 +44,8 @@ COLUMNS = {
     "candidate": _COMMON + [
         ("sender", pa.int32(), lambda m, i, s, r: m.sender),
         ("p", pa.int32(), lambda m, i, s, r: m.p),
-        ("codec", pa.string(), lambda m, i, s, r: m.codec),
+        ("codec", pa.uint8(), lambda m, i, s, r: m.codec),
+        ("model", pa.uint32(), lambda m, i, s, r: m.model),
         ("code", pa.binary(), lambda m, i, s, r: bytes(m.code)),
     ],
     "input": _COMMON + [

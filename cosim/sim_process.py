@@ -26,8 +26,8 @@ from typing import Callable, Literal, Optional, Protocol
 import numpy as np
 
 from cosim.plants import Plant
-from netem.messages import Input, Pose
 from dmpc.errors import RunError
+from netem.messages import Input, Pose
 
 
 class InputTimeout(RunError, TimeoutError):

@@ -20,8 +20,8 @@ from importlib import metadata
 from pathlib import Path
 from typing import Callable, Optional
 
-from fmus import FMI_VERSIONS, SHIPPED, build_dir as default_build_dir, fmu_path
-from fmus import codegen, modelica
+from fmus import FMI_VERSIONS, SHIPPED, codegen, fmu_path, modelica
+from fmus import build_dir as default_build_dir
 
 STAMP = ".stamp.json"
 

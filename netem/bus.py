@@ -27,8 +27,9 @@ from typing import Optional
 
 from netem.delivery import DeliveryQueue
 from netem.links import Medium, NodeEmulator, wire_bytes
-from netem.messages import Candidate, payload_size
+from netem.messages import Candidate
 from netem.settings import NetworkProfile
+from netem.wire import payload_size
 
 
 def _name(owner: int) -> str:

@@ -36,34 +36,21 @@ import time
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Optional
 
-from cyclonedds.core import DDSException, InstanceState, Qos, Policy, ReadCondition, SampleState, ViewState, WaitSet
+from cyclonedds.core import DDSException, InstanceState, Policy, Qos, ReadCondition, SampleState, ViewState, WaitSet
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.pub import DataWriter, Publisher
 from cyclonedds.sub import DataReader, Subscriber
 from cyclonedds.topic import Topic
 
+from dmpc.errors import RunError
+from netem.dds_types import DATA_QOS, DATA_READER_QOS, LATCHED_QOS, RECORDER_QOS, TOPICS, from_idl, to_idl
 from netem.ddsconfig import DdsNetwork, check_domain_id
 from netem.delivery import DeliveryQueue
 from netem.links import NodeEmulator
-from netem.messages import (
-    DATA_QOS,
-    DATA_READER_QOS,
-    LATCHED_QOS,
-    RECORDER_QOS,
-    TOPICS,
-    Candidate,
-    Command,
-    CommandKind,
-    Input,
-    Pose,
-    Ready,
-    ReadyState,
-    Report,
-    payload_size,
-)
+from netem.messages import TOPICS as PLAIN
+from netem.messages import Candidate, Command, CommandKind, Input, Pose, Ready, ReadyState, Report
 from netem.settings import NetworkProfile
-from netem.wire import decode, encode
-from dmpc.errors import RunError
+from netem.wire import decode, encode, payload_size
 
 try:  # raw samples: (bytes, info) in, bytes out -- the payload size for free, our fast CDR path
     from cyclonedds._clayer import ddspy_take as _ddspy_take
@@ -155,16 +142,21 @@ class Roster:
         return []
 
 
-def take_raw(reader: DataReader, n: int = 256) -> list[tuple[Any, Any, int]]:
-    """Valid samples as (message, sample info, serialized size); instance-state notices skipped."""
-    dtype = reader.topic.data_type
+def take_raw(reader: DataReader, kind: type, n: int = 256) -> list[tuple[Any, Any, int]]:
+    """Valid data samples as (plain message of ``kind``, sample info, serialized size);
+    instance-state notices skipped."""
     if _ddspy_take is None:  # pragma: no cover
-        return [(s, s.sample_info, payload_size(s) if hasattr(s, "seq") else 0)
-                for s in reader.take(n) if s.sample_info.valid_data]
+        return [(m, s.sample_info, payload_size(m)) for s in reader.take(n) if s.sample_info.valid_data
+                for m in (from_idl(s),)]
     ret = _ddspy_take(reader._ref, _ANY, n)
     if isinstance(ret, int):
         raise DDSException(ret, f"taking samples of {reader.topic.name}")
-    return [(decode(dtype, data), info, len(data)) for data, info in ret if info.valid_data]
+    return [(decode(kind, data), info, len(data)) for data, info in ret if info.valid_data]
+
+
+def take_control(reader: DataReader, n: int = 64) -> list[Any]:
+    """Valid control samples (ready, command, report) as plain messages."""
+    return [from_idl(s) for s in reader.take(n) if s.sample_info.valid_data]
 
 
 # -- one process's participant --------------------------------------------------------------------
@@ -254,7 +246,7 @@ class Node:
         w = self._writers[topic]
         data = encode(msg) if _ddspy_write is not None and not w._use_version_2 else None
         if data is None:
-            w.write(msg)
+            w.write(to_idl(msg))
             return payload_size(msg)
         ret = _ddspy_write(w._ref, data)  # what DataWriter.write does after serializing
         if ret < 0:
@@ -272,20 +264,20 @@ class Node:
         """Take everything that arrived on every reader of this node."""
         for fn in self._pumps:
             fn()
-        for cmd in self._control_r.take(64):
-            if not cmd.sample_info.valid_data or (self.run_id and cmd.run != self.run_id):
+        for cmd in take_control(self._control_r):
+            if self.run_id and cmd.run != self.run_id:
                 continue
             if cmd.kind == CommandKind.STOP and self.stop is None:
                 self.stop = cmd
             elif cmd.kind == CommandKind.PROGRESS:
                 self.progress_k = max(self.progress_k, cmd.k)
-        for rd in self._ready_r.take(64):
-            if rd.sample_info.valid_data and (not self.run_id or rd.run == self.run_id):
+        for rd in take_control(self._ready_r):
+            if not self.run_id or rd.run == self.run_id:
                 self.peer_states[(rd.role, rd.id)] = rd
                 self.peer_seen_at.setdefault((rd.role, rd.id), clock())
         if self._report_r is not None:
-            for rp in self._report_r.take(64):
-                if rp.sample_info.valid_data and (not self.run_id or rp.run == self.run_id):
+            for rp in take_control(self._report_r):
+                if not self.run_id or rp.run == self.run_id:
                     self.reports[(rp.role, rp.id)] = json.loads(rp.json)
 
     def check(self) -> None:
@@ -360,9 +352,9 @@ class Node:
             self.wait(0.005)
 
     def announce(self, state: ReadyState, detail: str = "") -> None:
-        self._writers["ready"].write(Ready(
+        self._writers["ready"].write(to_idl(Ready(
             role=self.role, id=self.ident, run=self.run_id, state=int(state), pid=os.getpid(),
-            host=socket.gethostname(), detail=detail[:2000]))
+            host=socket.gethostname(), detail=detail[:2000])))
 
     def _check_startup(self) -> None:
         """A STOP during start-up ends start-up for every role (observers included)."""
@@ -391,13 +383,13 @@ class Node:
 
     # -- control ----------------------------------------------------------------------------------
     def command(self, kind: CommandKind, k: int = -1, reason: str = "") -> None:
-        self.writer("control", LATCHED_QOS).write(
-            Command(source=self.name, run=self.run_id, kind=int(kind), k=int(k), reason=reason[:2000]))
+        self.writer("control", LATCHED_QOS).write(to_idl(
+            Command(source=self.name, run=self.run_id, kind=int(kind), k=int(k), reason=reason[:2000])))
 
     def report(self, data: dict) -> None:
         """Publish this process's final statistics (JSON) for the launcher / recorder."""
-        self._writers["report"].write(Report(role=self.role, id=self.ident, run=self.run_id,
-                                             json=json.dumps(data)))
+        self._writers["report"].write(to_idl(Report(role=self.role, id=self.ident, run=self.run_id,
+                                                    json=json.dumps(data))))
 
     def wait_stop(self, timeout_s: float) -> Optional[Command]:
         """Wait (bounded) for the STOP command; returns it, or None on timeout."""
@@ -458,6 +450,7 @@ class _DataIn:
         self.em, self.deliver = emulator, deliver
         self.arrival_timebase = emulator is not None and emulator.profile.timebase == "arrival"
         self.reader = node.reader(topic, qos)
+        self.kind = PLAIN[topic]
         self.queue: DeliveryQueue = DeliveryQueue()
         self.received = 0
         self.delivered = 0
@@ -465,7 +458,7 @@ class _DataIn:
         node.add_pump(self.ingest)
 
     def ingest(self) -> None:
-        got = take_raw(self.reader)
+        got = take_raw(self.reader, self.kind)
         if not got:
             return
         t_arr = clock()
@@ -610,7 +603,7 @@ class RecorderTap(Node):
 
     def _take(self, topic: str, reader: DataReader) -> None:
         while True:
-            got = take_raw(reader)
+            got = take_raw(reader, PLAIN[topic])
             if not got:
                 return
             t_ns = time.time_ns()

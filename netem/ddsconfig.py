@@ -25,6 +25,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
+
 from dmpc.errors import ConfigError
 
 #: Cyclone's default port mapping allows domain ids 0..232

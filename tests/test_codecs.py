@@ -9,12 +9,19 @@ import numpy as np
 import pytest
 
 from agents.agent import Agent
-from agents.codecs import (AutoencoderCodec, CodecError, IdentityCodec, ModelFileError, PCACodec,
-                           UniformQuantizer, make_codec)
+from agents.codecs import (
+    AutoencoderCodec,
+    CodecError,
+    IdentityCodec,
+    ModelFileError,
+    PCACodec,
+    UniformQuantizer,
+    make_codec,
+)
 from agents.codecs.modelfile import MODELS_DIR, weights_digest, write_model
+from agents.optimizer import DistributedOptimizer
 from agents.settings import Bounds, CodecSettings
 from cosim.wiring import make_cost
-from agents.optimizer import DistributedOptimizer
 
 H = 20
 LOWER = np.array([-0.4, -math.pi / 8])
@@ -57,7 +64,7 @@ def test_identity_round_trip_is_bit_exact():
     c = IdentityCodec(H)
     u = random_u()[0]
     u[0, 0], u[1, 1], u[2, 0] = -0.0, 5e-324, 1e-300  # signed zero, subnormal, tiny
-    back = c.unpack(c.id, c.pack(u))
+    back = c.unpack(c.wire_id, c.fingerprint, c.pack(u))
     assert back.tobytes() == u.tobytes()
     assert c.payload_bytes == 320
 
@@ -110,7 +117,7 @@ def test_zero_exact_decodes_the_zero_trajectory_to_zero(tmp_path):
         c = load_ae(path, dtype)
         data = c.pack(np.zeros((H, 2)))
         assert data == bytes(len(data))  # the all-zero code
-        assert np.all(c.unpack(c.id, data) == 0.0)
+        assert np.all(c.unpack(c.wire_id, c.fingerprint, data) == 0.0)
     plain = load_ae(write_model(tmp_path / "p.json", ae_card(), ae_arrays()))
     assert np.max(np.abs(plain.decode(plain.encode(np.zeros((H, 2)))))) > 1e-3  # not so without
 
@@ -119,13 +126,33 @@ def test_codec_id_names_the_model_and_refuses_others(tmp_path, ae_file):
     a = load_ae(ae_file)
     b = load_ae(write_model(tmp_path / "other.json", ae_card(), ae_arrays(seed=1)))
     assert a.id != b.id and a.id.startswith("autoencoder10/")
+    assert a.wire_id == b.wire_id == 4 and a.fingerprint != b.fingerprint  # same family, other weights
+    with pytest.raises(CodecError, match="model fingerprint"):
+        b.unpack(a.wire_id, a.fingerprint, a.pack(random_u()[0]))
+    ident = IdentityCodec(H)
     with pytest.raises(CodecError, match="not this agent's codec"):
-        b.unpack(a.id, a.pack(random_u()[0]))
-    with pytest.raises(CodecError, match="not this agent's codec"):
-        a.unpack(IdentityCodec(H).id, IdentityCodec(H).pack(random_u()[0]))
+        a.unpack(ident.wire_id, ident.fingerprint, ident.pack(random_u()[0]))
     f16 = load_ae(ae_file, "float16")
-    with pytest.raises(CodecError, match="not this agent's codec"):
-        f16.unpack(a.id, a.pack(random_u()[0]))
+    with pytest.raises(CodecError, match="'autoencoder/float64' is not this agent's codec 'autoencoder/float16'"):
+        f16.unpack(a.wire_id, a.fingerprint, a.pack(random_u()[0]))
+    with pytest.raises(CodecError, match="unknown codec id 200"):
+        a.unpack(200, a.fingerprint, a.pack(random_u()[0]))
+
+
+def test_every_codec_has_one_wire_id_and_the_idl_lists_the_table():
+    """The names of the octet on the wire are one table, mirrored in messages.idl for other languages."""
+    import re
+
+    from agents.codecs import CODEC_IDS
+    from cosim.config import PROJECT_ROOT
+
+    assert len(set(CODEC_IDS.values())) == len(CODEC_IDS) and all(0 < i < 256 for i in CODEC_IDS)
+    idl = (PROJECT_ROOT / "netem" / "messages.idl").read_text()
+    listed = {int(i): name for i, name in re.findall(r"//\s+(\d+)\s+([a-z]+/[a-z0-9]+)", idl)}
+    assert listed == CODEC_IDS
+    lower, upper = np.array([-0.4, -np.pi / 8]), np.array([0.4, np.pi / 8])
+    for codec in (IdentityCodec(H), IdentityCodec(H, "float16"), UniformQuantizer(H, lower, upper, 4)):
+        assert CODEC_IDS[codec.wire_id] == codec.wire_name
 
 
 def test_agent_counts_a_foreign_codec_as_rejected(paper_exact, ae_file):
@@ -223,16 +250,16 @@ def test_quantisation_error_within_half_a_step(bits):
     step = np.maximum(-LOWER, UPPER) / (2 ** (bits - 1) - 1)
     u = np.concatenate([random_u(200), LOWER * np.ones((1, H, 2)), UPPER * np.ones((1, H, 2))])
     for ui in u:
-        back = q.unpack(q.id, q.pack(ui))
+        back = q.unpack(q.wire_id, q.fingerprint, q.pack(ui))
         assert np.all(np.abs(back - ui) <= step / 2 * (1 + 1e-12))
     assert q.payload_bytes == math.ceil(40 * bits / 8) == len(q.pack(u[0]))
-    assert np.all(q.unpack(q.id, q.pack(np.zeros((H, 2)))) == 0.0)  # mid-tread: zero is a level
+    assert np.all(q.unpack(q.wire_id, q.fingerprint, q.pack(np.zeros((H, 2)))) == 0.0)  # mid-tread: zero is a level
 
 
 def test_quantisation_refuses_impossible_levels():
     q = UniformQuantizer(H, LOWER, UPPER, 4)  # levels 0..14 in 4 bits: 15 is not a level
     with pytest.raises(CodecError, match="level 15"):
-        q.unpack(q.id, bytes([0xFF]) * q.payload_bytes)
+        q.unpack(q.wire_id, q.fingerprint, bytes([0xFF]) * q.payload_bytes)
 
 
 # -- configuration --------------------------------------------------------------------------

@@ -80,7 +80,7 @@ def test_lossless_lockstep_dds_reproduces_inproc(tmp_path):
     assert rs["topics"]["pose"]["sim"]["received"] == rs["topics"]["pose"]["sim"]["published"] == 2 * 801
     cand = pd.read_parquet(out / samples_file("candidate"))
     assert len(cand) == sum(a["published"]["candidate"] for a in sm["agents"]) >= 4800
-    assert set(cand["codec"]) == {"identity/float64"}
+    assert set(cand["codec"]) == {1}  # identity/float64 (agents.codecs.CODEC_IDS)
     # a recorded candidate is the agent's message: decode one and find it in the trajectory
     first = cand[(cand.sender == 0) & (cand.k == 0) & (cand.p == 2)].iloc[0]
     assert np.frombuffer(first["code"], dtype=np.float64).shape == (40,)
@@ -141,13 +141,41 @@ exec {sys.executable} "$@"
     assert took < 25.0
 
 
+def launched_run(parent: int, timeout_s: float) -> tuple[int, str]:
+    """(domain id, run id) of the run a launcher process started, read off its children's command lines."""
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        for d in Path("/proc").iterdir():
+            try:
+                stat = (d / "stat").read_text().split(")")[-1].split()
+                cmd = [a.decode() for a in (d / "cmdline").read_bytes().split(b"\0")]
+            except OSError:
+                continue
+            if int(stat[1]) == parent and "sim" in cmd and "--domain" in cmd:
+                return int(cmd[cmd.index("--domain") + 1]), cmd[cmd.index("--run-id") + 1]
+        time.sleep(0.1)
+    raise AssertionError(f"launcher {parent} started no simulator within {timeout_s} s")
+
+
+def wait_progress(domain: int, run_id: str, steps: int, timeout_s: float) -> int:
+    """Join the run on DDS as an observer and wait until the simulator announced ``steps`` steps."""
+    from netem.dds import Node, Roster
+
+    with Node("observer", 0, Roster(2), domain_id=domain, run_id=run_id) as node:
+        end = time.monotonic() + timeout_s
+        while node.progress_k < steps and time.monotonic() < end:
+            node.sleep(0.05)
+        return node.progress_k
+
+
 def test_ctrl_c_stops_every_process(tmp_path):
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "cosim.cli", "run", str(SCENARIOS / "paper_example_n2.yaml"), "--quiet",
            "--set", "engine=dds", "--set", "plant.model=exact_unicycle", "--set", "pacing=realtime",
            "--out", str(out)]
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-    time.sleep(7.0)  # started and running (realtime: 200 s to go)
+    # started and running (realtime: 200 s to go): seen on DDS, however loaded the host is
+    assert wait_progress(*launched_run(proc.pid, 60.0), steps=8, timeout_s=60.0) >= 8
     assert proc.poll() is None
     os.killpg(proc.pid, signal.SIGINT)  # what a terminal sends on Ctrl-C
     try:

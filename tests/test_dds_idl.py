@@ -65,7 +65,7 @@ def compile_idl(text: str) -> dict[str, type]:
 def test_the_idl_compiles_to_the_expected_fields():
     types = compile_idl(IDL.read_text())
     assert set(types) == {"Pose", "Candidate", "Input", "Ready", "Command", "Report"}
-    assert list(types["Candidate"].__annotations__) == ["sender", "k", "p", "codec", "code", "seq"]
+    assert list(types["Candidate"].__annotations__) == ["sender", "k", "p", "codec", "model", "code", "seq"]
     assert types["Candidate"].__idl_typename__ == "dmpc::Candidate"
 
 
@@ -83,7 +83,7 @@ PUBLISHER = textwrap.dedent("""
         time.sleep(0.01)
     u = np.arange(40, dtype=float) / 100.0
     for i in range(30):  # live: one every 20 ms until the client has had enough
-        ag.publish_candidate(Candidate(sender=1, k=i, p=i % 3, codec="identity/float64", code=(u + i).tobytes()))
+        ag.publish_candidate(Candidate(sender=1, k=i, p=i % 3, codec=1, model=0x5EED, code=(u + i).tobytes()))
         ag.publish_input(Input(robot=1, k=i, v=0.1 * i, omega=-0.01 * i, cost=1.5))
         sim.publish_pose(Pose(robot=0, k=i, x=1.0 + i, y=-2.0, theta=0.5))
         time.sleep(0.02)
@@ -131,7 +131,7 @@ def test_an_outside_client_decodes_live_candidates():
         assert pub.returncode == 0
     assert min(len(v) for v in got.values()) >= 5, {k: len(v) for k, v in got.items()}
     for c in got["Candidate"]:
-        assert (c.sender, c.p, c.codec) == (1, c.k % 3, "identity/float64")
+        assert (c.sender, c.p, c.codec, c.model) == (1, c.k % 3, 1, 0x5EED)
         u = np.frombuffer(bytes(c.code), dtype=np.float64)
         assert np.array_equal(u, np.arange(40) / 100.0 + c.k)
     for m in got["Input"]:

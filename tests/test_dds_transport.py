@@ -131,7 +131,7 @@ SENDER = textwrap.dedent("""
             pass
         t_next += 1.0 / rate_hz
         code = struct.pack("<q", time.time_ns()) + bytes(312)  # send time inside the payload
-        tr.publish_candidate(Candidate(sender=0, k=i, p=0, codec="identity/float64", code=code))
+        tr.publish_candidate(Candidate(sender=0, k=i, p=0, codec=1, model=0, code=code))
     tr.flush(5.0)
     tr.sleep(0.5)
     tr.close()
@@ -184,7 +184,7 @@ def test_emulated_bandwidth_cap_is_accurate(domain):
     prof = NetworkProfile(name="b", bandwidth_kbps=cap_kbps, queue_packets=60)
     lat, times, stats = receive_from_sender(prof, domain, 250.0, count, 20.0)
     st = stats["candidate"]
-    wire = wire_bytes(4 + 4 + 4 + 4 + (4 + 17) + 3 + 4 + 320 + 4)  # the CDR layout of this candidate
+    wire = wire_bytes(4 + 4 + 4 + 4 + (1 + 3) + 4 + 4 + 320 + 4)  # the CDR layout of this candidate
     assert st["wire_bytes"] == st["packets"] * wire
     thr = (len(times) - 1) * wire * 8 / (times[-1] - times[0])
     assert abs(thr - cap_kbps * 1e3) <= 0.05 * cap_kbps * 1e3, f"throughput {thr / 1e3:.1f} kbit/s"

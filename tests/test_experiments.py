@@ -15,7 +15,8 @@ from cosim.experiments import compare, network
 from cosim.experiments.batch import run_one
 from cosim.outputs import MANIFEST
 from netem.links import wire_bytes
-from netem.messages import Candidate, payload_size
+from netem.messages import Candidate
+from netem.wire import payload_size
 
 PAPER = PROJECT_ROOT / "configs" / "scenarios" / "paper_example_n2.yaml"
 
@@ -38,7 +39,7 @@ def test_example_writes_a_whole_directory_and_full_communication_is_most_accurat
 def _airtime_load(codec: dict, capacity_kbps: float, n: int, iterations: int, dt: float) -> float:
     """Fraction of the medium's time the candidates need: copies/s x airtime of one copy."""
     c = make_codec(CodecSettings(**codec), 20, Bounds())
-    msg = Candidate(sender=0, k=0, p=0, codec=c.id, code=bytes(c.payload_bytes))
+    msg = Candidate(sender=0, k=0, p=0, codec=c.wire_id, model=c.fingerprint, code=bytes(c.payload_bytes))
     prof = network._medium(capacity_kbps)
     wire = wire_bytes(payload_size(msg), True, prof["mac_overhead_bytes"])
     air = wire * 8 / (capacity_kbps * 1e3) + prof["shared_medium"]["airtime_overhead_us"] * 1e-6

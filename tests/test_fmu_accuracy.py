@@ -14,8 +14,8 @@ from scipy.integrate import solve_ivp
 
 from cosim.plants.exact import ExactUnicyclePlant
 from cosim.plants.fmu import FmuPlant
-from fmus.builder import build_all, fmu_path
 from cosim.plants.settings import FmuPlantSettings
+from fmus.builder import build_all, fmu_path
 
 pytestmark = pytest.mark.fmu
 

@@ -8,8 +8,8 @@ import yaml
 
 from cosim.config import PROJECT_ROOT, load_scenario, validate_scenario
 from cosim.engines.inproc import run_inproc
-from fmus.builder import build_all
 from cosim.plants.settings import FmuPlantSettings
+from fmus.builder import build_all
 
 pytestmark = pytest.mark.fmu
 

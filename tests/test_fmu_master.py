@@ -22,9 +22,9 @@ from cosim.config import PROJECT_ROOT, ConfigError, validate_scenario
 from cosim.engines.inproc import run_inproc
 from cosim.plants import PlantError, make_plant
 from cosim.plants.fmu import FmuCallError, FmuMismatchError, FmuPlant
-from fmus.builder import build_all, build_model, fmu_path
 from cosim.plants.settings import FmuPlantSettings
 from cosim.rundir import write_run
+from fmus.builder import build_all, build_model, fmu_path
 
 pytestmark = pytest.mark.fmu
 

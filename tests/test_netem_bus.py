@@ -8,14 +8,14 @@ from cosim.config import validate_scenario
 from cosim.engines import inproc
 from netem.bus import InMemoryBus
 from netem.links import wire_bytes
-from netem.messages import Candidate, payload_size
+from netem.messages import Candidate
 from netem.settings import NetworkProfile
-
+from netem.wire import payload_size
 from tests.conftest import scenario_doc
 
 
 def cand(j: int, k: int = 0, p: int = 0) -> Candidate:
-    return Candidate(sender=j, k=k, p=p, codec="identity/float64", code=bytes(320))
+    return Candidate(sender=j, k=k, p=p, codec=1, model=0, code=bytes(320))
 
 
 def test_without_a_profile_delivery_is_immediate_and_lossless():

@@ -14,20 +14,12 @@ import yaml
 from pydantic import ValidationError
 
 from cosim.config import PROJECT_ROOT, ConfigError, validate_scenario
+from netem.dds_types import to_idl
 from netem.delivery import DeliveryQueue
-from netem.links import (
-    FRAGMENT_BYTES,
-    Link,
-    Medium,
-    NodeEmulator,
-    Server,
-    derive_seed,
-    packets_of,
-    wire_bytes,
-)
-from netem.messages import Candidate, Input, Pose, payload_size
+from netem.links import FRAGMENT_BYTES, Link, Medium, NodeEmulator, Server, derive_seed, packets_of, wire_bytes
+from netem.messages import Candidate, Input, Pose
 from netem.settings import NetworkProfile, SharedMedium
-
+from netem.wire import payload_size
 from tests.conftest import scenario_doc
 
 
@@ -50,12 +42,13 @@ def test_wire_bytes_adds_the_measured_headers_per_packet():
 
 
 def test_payload_size_is_the_serialized_size():
-    c = Candidate(sender=1, k=3, p=2, codec="identity/float64", code=bytes(320))
-    assert payload_size(c) == len(c.serialize())
-    c2 = Candidate(sender=0, k=0, p=0, codec="x", code=bytes(7))
-    assert payload_size(c2) == len(c2.serialize()) != payload_size(c)
+    """The emulation charges what cyclonedds' own serializer puts on the wire."""
+    c = Candidate(sender=1, k=3, p=2, codec=1, model=7, code=bytes(320))
+    assert payload_size(c) == len(to_idl(c).serialize()) == 352
+    c2 = Candidate(sender=0, k=0, p=0, codec=6, model=2**32 - 1, code=bytes(7))
+    assert payload_size(c2) == len(to_idl(c2).serialize()) != payload_size(c)
     for m in (Pose(robot=0, k=1, x=1.0, y=2.0, theta=3.0), Input(robot=1, k=2, v=0.1, omega=0.2, cost=3.0)):
-        assert payload_size(m) == len(m.serialize())
+        assert payload_size(m) == len(to_idl(m).serialize())
 
 
 # -- loss ---------------------------------------------------------------------------------------------

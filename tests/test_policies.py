@@ -10,7 +10,7 @@ from netem.messages import Candidate
 
 
 def cand(j: int, k: int, p: int) -> Candidate:
-    return Candidate(sender=j, k=k, p=p, codec="c", code=b"")
+    return Candidate(sender=j, k=k, p=p, codec=1, model=0, code=b"")
 
 
 class Script:

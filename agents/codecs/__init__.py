@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from agents.codecs.autoencoder import AutoencoderCodec
-from agents.codecs.base import Codec, CodecError
+from agents.codecs.base import CODEC_IDS, Codec, CodecError
 from agents.codecs.identity import IdentityCodec
 from agents.codecs.modelfile import ModelFileError
 from agents.codecs.pca import PCACodec
@@ -30,5 +30,5 @@ def make_codec(settings: CodecSettings, horizon: int, bounds: Bounds) -> Codec:
     raise CodecError(f"codec.name: {settings.name!r} is not available")
 
 
-__all__ = ["Codec", "CodecError", "ModelFileError", "IdentityCodec", "AutoencoderCodec", "PCACodec",
+__all__ = ["CODEC_IDS", "Codec", "CodecError", "ModelFileError", "IdentityCodec", "AutoencoderCodec", "PCACodec",
            "UniformQuantizer", "make_codec"]

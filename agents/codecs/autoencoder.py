@@ -23,8 +23,7 @@ from typing import Any, Callable, Optional
 import numpy as np
 
 from agents.codecs.base import Codec, CodecError
-from agents.codecs.modelfile import (ModelFileError, bounds_scaling, check_bounds, field, read_model,
-                                     resolve)
+from agents.codecs.modelfile import ModelFileError, bounds_scaling, check_bounds, field, read_model, resolve
 
 #: shipped default model card in configs/models
 DEFAULT_MODEL = "autoencoder.json"
@@ -92,6 +91,8 @@ class _MLP:
 
 class AutoencoderCodec(Codec):
     """Code = encoder(u), reconstruction = decoder(code); weights from a model card."""
+
+    family = "autoencoder"
 
     def __init__(self, card: dict[str, Any], arrays: dict[str, np.ndarray], path: Path,
                  horizon: int, lower: np.ndarray, upper: np.ndarray, dtype: str = "float64"):

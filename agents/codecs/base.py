@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import math
+import zlib
 from abc import ABC, abstractmethod
 
 import numpy as np
+
 from dmpc.errors import InvalidInput
 
 
@@ -13,12 +15,31 @@ class CodecError(InvalidInput, ValueError):
     """A message cannot be decoded: wrong codec id, wrong length, non-finite values."""
 
 
+#: the codec id on the wire (``Candidate.codec``, one octet) -> codec family and wire dtype.
+#: The one table of these names; netem/messages.idl lists it for programs in other languages.
+CODEC_IDS: dict[int, str] = {
+    1: "identity/float64",
+    2: "identity/float32",
+    3: "identity/float16",
+    4: "autoencoder/float64",
+    5: "autoencoder/float32",
+    6: "autoencoder/float16",
+    7: "pca/float64",
+    8: "pca/float32",
+    9: "pca/float16",
+    10: "quantize/bits",
+}
+_WIRE_IDS = {name: i for i, name in CODEC_IDS.items()}
+
+
 class Codec(ABC):
     """Maps a candidate input trajectory u (H x 2) to a code and back.
 
     ``encode``/``decode`` work in float64; ``pack``/``unpack`` add the cast to the
     wire dtype, so the bytes on the wire are ``code_length * wire_dtype.itemsize``.
-    ``id`` travels in every candidate message: a receiver refuses any other.
+    Every candidate message carries :attr:`wire_id` (family and dtype, one octet)
+    and :attr:`fingerprint` (32 bits of :attr:`id`, which names the parameters and
+    the weights): a receiver refuses any other.
     """
 
     #: wire dtype of the code (float64, float32 or float16 for real-valued codes)
@@ -26,6 +47,8 @@ class Codec(ABC):
     #: number of values in a code
     code_length: int
     horizon: int
+    #: codec family: identity, autoencoder, pca, quantize
+    family: str
 
     @property
     @abstractmethod
@@ -39,6 +62,20 @@ class Codec(ABC):
     @abstractmethod
     def decode(self, code: np.ndarray) -> np.ndarray:
         """Reconstruction (H, 2) of a code (code_length,)."""
+
+    @property
+    def wire_name(self) -> str:
+        """The codec's entry of :data:`CODEC_IDS`: family and wire dtype."""
+        return f"{self.family}/{self.wire_dtype.name}"
+
+    @property
+    def wire_id(self) -> int:
+        return _WIRE_IDS[self.wire_name]
+
+    @property
+    def fingerprint(self) -> int:
+        """32-bit CRC of :attr:`id`: codes of another model, length or dtype are refused."""
+        return zlib.crc32(self.id.encode())
 
     @property
     def payload_bytes(self) -> int:
@@ -56,10 +93,15 @@ class Codec(ABC):
         """Inverse of :meth:`code_to_bytes`, as float64 values (length already checked)."""
         return np.frombuffer(data, dtype=self.wire_dtype).astype(float)
 
-    def unpack(self, codec_id: str, data: bytes) -> np.ndarray:
-        """Decoded candidate (H, 2) from a message, or :class:`CodecError` naming the problem."""
-        if codec_id != self.id:
-            raise CodecError(f"codec id {codec_id!r} is not this agent's codec {self.id!r}")
+    def unpack(self, codec: int, model: int, data: bytes) -> np.ndarray:
+        """Decoded candidate (H, 2) from a message's codec id, model fingerprint and code bytes,
+        or :class:`CodecError` naming the problem."""
+        if codec != self.wire_id:
+            got = CODEC_IDS.get(codec, f"unknown codec id {codec}")
+            raise CodecError(f"codec {got!r} is not this agent's codec {self.wire_name!r}")
+        if model != self.fingerprint:
+            raise CodecError(f"model fingerprint {model:08x} is not this agent's {self.id!r} "
+                             f"({self.fingerprint:08x})")
         if len(data) != self.payload_bytes:
             raise CodecError(f"code has {len(data)} bytes, codec {self.id!r} expects {self.payload_bytes}")
         code = self.bytes_to_code(data)

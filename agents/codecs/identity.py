@@ -10,6 +10,8 @@ from agents.codecs.base import Codec
 class IdentityCodec(Codec):
     """u (H x 2) sent as is; with float64 the reconstruction is exact (full communication)."""
 
+    family = "identity"
+
     def __init__(self, horizon: int, dtype: str = "float64"):
         self.horizon = horizon
         self.code_length = 2 * horizon

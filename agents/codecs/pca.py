@@ -25,6 +25,8 @@ DEFAULT_CODE_LENGTH = 10
 class PCACodec(Codec):
     """Projection onto the first k principal directions of the training candidates."""
 
+    family = "pca"
+
     def __init__(self, card: dict[str, Any], arrays: dict[str, np.ndarray], path: Path, horizon: int,
                  lower: np.ndarray, upper: np.ndarray, code_length: int, dtype: str = "float64"):
         self.card, self.path, self.horizon = card, path, horizon

@@ -18,6 +18,8 @@ from agents.codecs.base import Codec, CodecError
 class UniformQuantizer(Codec):
     """Each of the 2H values quantised to ``bits`` bits over the input bounds."""
 
+    family = "quantize"
+
     def __init__(self, horizon: int, lower: np.ndarray, upper: np.ndarray, bits: int = 8):
         if not 2 <= bits <= 16:
             raise CodecError(f"codec.bits must be within 2..16, got {bits}")
@@ -35,6 +37,10 @@ class UniformQuantizer(Codec):
     @property
     def id(self) -> str:
         return self._id
+
+    @property
+    def wire_name(self) -> str:
+        return "quantize/bits"  # bit-packed: the wire dtype is bytes, the bits are in the id
 
     @property
     def payload_bytes(self) -> int:

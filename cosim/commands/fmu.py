@@ -51,10 +51,9 @@ def _rel(p: Path) -> str:
 
 
 def check_main(args: argparse.Namespace) -> int:
+    from pydantic import ValidationError
     from rich.console import Console
     from rich.table import Table
-
-    from pydantic import ValidationError
 
     from cosim.config import ConfigError, format_validation_error, load_scenario
     from cosim.plants.fmu import fit_problems, read_description

@@ -37,7 +37,6 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from cosim.config import ConfigError, load_scenario
-
     from cosim.outputs import check_directory
 
     s = load_scenario(args.config, args.overrides)

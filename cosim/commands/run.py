@@ -23,9 +23,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from cosim.runner import run_scenario
-
     from cosim.outputs import check_directory, free_directory
+    from cosim.runner import run_scenario
 
     s = load_scenario(args.config, args.overrides)
     out = args.out or free_directory(Path("results") / "runs" / s.name)

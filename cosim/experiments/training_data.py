@@ -143,10 +143,10 @@ def generate(recipe: Recipe, out: Path, workers: int = 2, chunk: int = 10,
 
 
 def _versions() -> dict[str, str]:
+    from importlib.metadata import version
+
     import casadi
     import pyarrow
-
-    from importlib.metadata import version
 
     return {"python": platform.python_version(), "numpy": np.__version__, "casadi": casadi.__version__,
             "pyarrow": pyarrow.__version__, "dmpc-cosim": version("dmpc-cosim")}

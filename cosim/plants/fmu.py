@@ -262,8 +262,12 @@ class FmuPlant:
                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         messages: deque = deque(maxlen=4)
         if self.r.fmi == 2:
-            from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                                   fmi2CallbackFunctions)
+            from fmpy.fmi2 import (
+                FMU2Slave,
+                fmi2CallbackAllocateMemoryTYPE,
+                fmi2CallbackFreeMemoryTYPE,
+                fmi2CallbackFunctions,
+            )
             from fmpy.logging import addLoggerProxy
 
             fmu = FMU2Slave(**kwargs)

@@ -1,0 +1,169 @@
+"""The DDS binding of :mod:`netem.messages`: ``IdlStruct`` types, topic names and QoS.
+
+The same fields as the plain messages, as cyclonedds types with their keys, so
+that any DDS program (C, C++, ROS 2 from ``messages.idl``) reads and writes our
+topics. Only :mod:`netem.dds` uses this module; :func:`to_idl` and
+:func:`from_idl` convert between the two worlds (the hot path of the data
+topics skips them: :mod:`netem.wire` writes and reads their CDR bytes directly).
+
+The structs are ``@final`` (plain CDR, no per-member headers: the smallest
+payload, and what a program compiled from ``messages.idl`` expects). A
+candidate's code is ``sequence<uint8>``, not ``octet``: with XTypes the two are
+different element types and a reader built with ``octet`` does not match our
+writers (measured).
+
+QoS (docs/toolchain.md, "DDS"): every data topic is keyed by its sender and
+keeps at least two samples per key (with KeepLast(1) round r+1 overwrites round
+r before it is read), reliable (the only losses are the emulated ones of
+:mod:`netem.links`), volatile (a late joiner gets no old rounds). Control topics
+are reliable and transient-local, so a process that starts late still sees who
+is ready, the stop command and the final reports.
+"""
+
+# No ``from __future__ import annotations``: cyclonedds resolves the field types
+# from the live annotations and cannot resolve postponed (string) ones.
+
+from dataclasses import dataclass, fields
+from typing import Any
+
+from cyclonedds.core import Policy, Qos
+from cyclonedds.idl import IdlStruct
+from cyclonedds.idl.annotations import key
+from cyclonedds.idl.types import float64, int32, sequence, uint8, uint32
+from cyclonedds.util import duration
+
+from netem import messages as m
+
+
+@dataclass
+class Pose(IdlStruct, typename="dmpc::Pose"):
+    robot: int32
+    key("robot")
+    k: int32
+    x: float64
+    y: float64
+    theta: float64
+    seq: uint32 = 0
+
+
+@dataclass
+class Candidate(IdlStruct, typename="dmpc::Candidate"):
+    sender: int32
+    key("sender")
+    k: int32
+    p: int32
+    codec: uint8
+    model: uint32
+    code: sequence[uint8]
+    seq: uint32 = 0
+
+
+@dataclass
+class Input(IdlStruct, typename="dmpc::Input"):
+    robot: int32
+    key("robot")
+    k: int32
+    v: float64
+    omega: float64
+    cost: float64
+    seq: uint32 = 0
+
+
+@dataclass
+class Ready(IdlStruct, typename="dmpc::Ready"):
+    role: str
+    key("role")
+    id: int32
+    key("id")
+    run: str
+    state: int32
+    pid: int32
+    host: str
+    detail: str
+
+
+@dataclass
+class Command(IdlStruct, typename="dmpc::Command"):
+    source: str
+    key("source")
+    run: str
+    kind: int32
+    k: int32
+    reason: str
+
+
+@dataclass
+class Report(IdlStruct, typename="dmpc::Report"):
+    role: str
+    key("role")
+    id: int32
+    key("id")
+    run: str
+    json: str
+
+
+#: topic -> (DDS topic name, IDL type); ``dmpc_`` is a plain prefix (ROS 2 sees non-ROS topics)
+TOPICS = {
+    "pose": ("dmpc_pose", Pose),
+    "candidate": ("dmpc_candidate", Candidate),
+    "input": ("dmpc_input", Input),
+    "ready": ("dmpc_ready", Ready),
+    "control": ("dmpc_control", Command),
+    "report": ("dmpc_report", Report),
+}
+_PLAIN = {idl: m.TOPICS[name] for name, (_, idl) in TOPICS.items()}
+_IDL = {plain: idl for idl, plain in _PLAIN.items()}
+_FIELDS = {idl: [f.name for f in fields(idl)] for idl in _PLAIN}
+
+
+def to_idl(msg: Any) -> IdlStruct:
+    """The DDS sample of a plain message."""
+    idl = _IDL[type(msg)]
+    return idl(**{f: getattr(msg, f) for f in _FIELDS[idl]})
+
+
+def from_idl(sample: IdlStruct) -> Any:
+    """The plain message of a DDS sample (a candidate's code as bytes)."""
+    values = {f: getattr(sample, f) for f in _FIELDS[type(sample)]}
+    if "code" in values:
+        values["code"] = bytes(values["code"])
+    return _PLAIN[type(sample)](**values)
+
+
+# -- QoS ---------------------------------------------------------------------------------------
+#: a reliable write blocks at most this long when the receiver's buffers are full
+MAX_BLOCKING = duration(milliseconds=200)
+#: per-key history of data readers. ≥ 2 (measured: KeepLast(1) loses round r to round r+1
+#: before it is read); 8 also absorbs a burst of wait-policy re-sends of one agent.
+DATA_DEPTH = 8
+#: per-key history of data writers: how many newer samples may be written before an
+#: unacknowledged one is evicted. A reliable reader repairs a sample only while it is in the
+#: writer's history; with 8, a recorder starved of CPU for ~8 lock-step steps (~0.2 s on a
+#: loaded host) lost an input sample for good (no UDP drop: the repair came too late).
+WRITER_DEPTH = 128
+#: candidates, poses and inputs: reliable, volatile, KeepLast(WRITER_DEPTH) per sender key
+DATA_QOS = Qos(
+    Policy.Reliability.Reliable(MAX_BLOCKING),
+    Policy.Durability.Volatile,
+    Policy.History.KeepLast(WRITER_DEPTH),
+)
+#: data readers also ignore the samples of their own participant (an agent does not hear itself)
+DATA_READER_QOS = Qos(
+    Policy.Reliability.Reliable(MAX_BLOCKING),
+    Policy.Durability.Volatile,
+    Policy.History.KeepLast(DATA_DEPTH),
+    Policy.IgnoreLocal.Participant,
+)
+#: the recorder must see every sample: KeepAll on its readers (history is not request/offered,
+#: so this matches the KeepLast writers; it only keeps its own queue from overwriting)
+RECORDER_QOS = Qos(
+    Policy.Reliability.Reliable(MAX_BLOCKING),
+    Policy.Durability.Volatile,
+    Policy.History.KeepAll,
+)
+#: ready / control / report: reliable, transient-local (late joiners get them), latest per key
+LATCHED_QOS = Qos(
+    Policy.Reliability.Reliable(MAX_BLOCKING),
+    Policy.Durability.TransientLocal,
+    Policy.History.KeepLast(4),
+)
