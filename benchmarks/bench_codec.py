@@ -17,7 +17,7 @@ import time
 import numpy as np
 
 from agents.codecs import AutoencoderCodec, PCACodec, UniformQuantizer
-from agents.codecs.modelfile import MODELS_DIR, resolve
+from cosim.resources import shipped
 
 BAR_US = 20.0
 LOWER = np.array([-0.4, -np.pi / 8])
@@ -38,8 +38,11 @@ def per_call_us(fn, items, repeats: int = 5) -> float:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", default=None, help="autoencoder card (default: the shipped one)")
+    ap.add_argument("--pca", default=None, help="PCA card (default: the shipped one)")
     ap.add_argument("--messages", type=int, default=4000)
     args = ap.parse_args()
+    args.model = args.model or shipped("model", "autoencoder", "--model")
+    args.pca = args.pca or shipped("model", "pca", "--pca")
 
     import torch
 
@@ -68,13 +71,12 @@ def main() -> int:
 
         rows.append((f"autoencoder torch module encode+decode ({str(dtype).split('.')[-1]}) [baseline]",
                      per_call_us(call, tmsgs)))
-    if (MODELS_DIR / "pca.json").exists():
-        pca = PCACodec.from_file(None, 20, LOWER, UPPER, 10)
-        rows.append(("PCA k=10 numpy encode+decode", per_call_us(lambda u: pca.decode(pca.encode(u)), msgs)))
+    pca = PCACodec.from_file(args.pca, 20, LOWER, UPPER, 10)
+    rows.append(("PCA k=10 numpy encode+decode", per_call_us(lambda u: pca.decode(pca.encode(u)), msgs)))
     q = UniformQuantizer(20, LOWER, UPPER, 8)
     rows.append(("uniform 8-bit pack+unpack", per_call_us(lambda u: q.unpack(q.wire_id, q.fingerprint, q.pack(u)), msgs)))
 
-    print(f"model {resolve(args.model, 'autoencoder.json')} ({ae.id}), {args.messages} messages, best of 5 passes")
+    print(f"model {args.model} ({ae.id}), {args.messages} messages, best of 5 passes")
     for name, us in rows:
         print(f"  {name:<66s} {us:8.2f} µs/message")
     torch_us = rows[2][1]

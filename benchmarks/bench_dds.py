@@ -31,9 +31,10 @@ from pathlib import Path
 
 import numpy as np
 
-from cosim.config import PROJECT_ROOT, validate_scenario
+from cosim.config import validate_scenario
 from cosim.engines.dds import run_dds
 from cosim.engines.inproc import run_inproc
+from cosim.resources import shipped
 from cosim.tasks import random_task
 from netem.ddsconfig import DomainLease
 
@@ -45,7 +46,7 @@ def scenario(n: int, duration: float, engine: str):
     import yaml
 
     if n == 2:
-        doc = yaml.safe_load((PROJECT_ROOT / "configs" / "scenarios" / "paper_example_n2.yaml").read_text())
+        doc = yaml.safe_load(shipped("scenario", "paper_example_n2", "scenario").read_text())
         doc["duration_s"] = duration
     else:
         doc = random_task(1, n, extent=5.0, duration_s=duration)
@@ -157,7 +158,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=50.0, help="simulated seconds per run")
     ap.add_argument("--rounds", type=int, default=2000, help="ping-pong round trips per variant")
-    ap.add_argument("--plot", type=Path, default=PROJECT_ROOT / "results" / "bench_dds.png")
+    ap.add_argument("--plot", type=Path, default=Path(__file__).resolve().parents[1] / "results" / "bench_dds.png")
     args = ap.parse_args()
     ok = True
 

@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from cosim.config import PROJECT_ROOT
+from cosim.config import network_mapping
 from netem.delivery import DeliveryQueue
 from netem.links import NodeEmulator
 from netem.messages import Candidate
@@ -29,9 +29,8 @@ BAR_US = 10.0
 
 
 def load_profile(name: str) -> NetworkProfile:
-    import yaml
 
-    return NetworkProfile.model_validate(yaml.safe_load((PROJECT_ROOT / "configs" / "networks" / f"{name}.yaml").read_text()) or {})
+    return NetworkProfile.model_validate(network_mapping(name))
 
 
 def per_message_us(fn, n: int, repeats: int = 5) -> float:

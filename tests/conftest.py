@@ -7,9 +7,12 @@ from pathlib import Path
 import pytest
 import yaml
 
-from cosim.config import PROJECT_ROOT, validate_scenario
+from cosim.config import validate_scenario
 
-SCENARIOS = PROJECT_ROOT / "configs" / "scenarios"
+#: the repository checkout the tests run in (its docs, IDL and shipped files)
+ROOT = Path(__file__).resolve().parents[1]
+
+SCENARIOS = ROOT / "configs" / "scenarios"
 
 
 def scenario_doc(name: str, **changes) -> dict:
@@ -27,4 +30,4 @@ def paper_exact():
 
 @pytest.fixture
 def project_root() -> Path:
-    return PROJECT_ROOT
+    return ROOT

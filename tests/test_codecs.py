@@ -18,9 +18,11 @@ from agents.codecs import (
     UniformQuantizer,
     make_codec,
 )
-from agents.codecs.modelfile import MODELS_DIR, weights_digest, write_model
+from agents.codecs.modelfile import weights_digest, write_model
 from agents.optimizer import DistributedOptimizer
 from agents.settings import Bounds, CodecSettings
+from cosim.config import model_path
+from cosim.resources import shipped
 from cosim.wiring import make_cost
 
 H = 20
@@ -144,10 +146,10 @@ def test_every_codec_has_one_wire_id_and_the_idl_lists_the_table():
     import re
 
     from agents.codecs import CODEC_IDS
-    from cosim.config import PROJECT_ROOT
+    from tests.conftest import ROOT
 
     assert len(set(CODEC_IDS.values())) == len(CODEC_IDS) and all(0 < i < 256 for i in CODEC_IDS)
-    idl = (PROJECT_ROOT / "netem" / "messages.idl").read_text()
+    idl = (ROOT / "netem" / "messages.idl").read_text()
     listed = {int(i): name for i, name in re.findall(r"//\s+(\d+)\s+([a-z]+/[a-z0-9]+)", idl)}
     assert listed == CODEC_IDS
     lower, upper = np.array([-0.4, -np.pi / 8]), np.array([0.4, np.pi / 8])
@@ -265,12 +267,19 @@ def test_quantisation_refuses_impossible_levels():
 # -- configuration --------------------------------------------------------------------------
 def test_settings_choose_the_codec_and_the_shipped_models_load():
     b = Bounds()
-    assert isinstance(make_codec(CodecSettings(), H, b), IdentityCodec)
-    ae = make_codec(CodecSettings(name="autoencoder", dtype="float16"), H, b)
-    assert ae.path == MODELS_DIR / "autoencoder.json" and ae.payload_bytes == 20
-    assert make_codec(CodecSettings(name="pca", code_length=8), H, b).payload_bytes == 64
-    assert make_codec(CodecSettings(name="quantize", bits=6), H, b).payload_bytes == 30
-    card = json.loads((MODELS_DIR / "autoencoder.json").read_text())
+
+    def codec(**kw):  # what the scenario loader does: the model card becomes a path
+        cs = CodecSettings(**kw)
+        return make_codec(cs.model_copy(update={"model": str(model_path(cs))} if model_path(cs) else {}), H, b)
+
+    assert isinstance(codec(), IdentityCodec)
+    ae = codec(name="autoencoder", dtype="float16")
+    assert ae.path == shipped("model", "autoencoder", "codec.model") and ae.payload_bytes == 20
+    assert codec(name="pca", code_length=8).payload_bytes == 64
+    assert codec(name="quantize", bits=6).payload_bytes == 30
+    with pytest.raises(ModelFileError, match="codec.model: the autoencoder codec needs a model card"):
+        make_codec(CodecSettings(name="autoencoder"), H, b)
+    card = json.loads(shipped("model", "autoencoder", "m").read_text())
     assert card["dataset"]["scenarios"] == 2000 and card["training"]["epochs"] == 200 and card["zero_exact"]
-    paper = json.loads((MODELS_DIR / "autoencoder_paper.json").read_text())
+    paper = json.loads(shipped("model", "autoencoder_paper", "m").read_text())
     assert not paper["zero_exact"] and paper["architecture"]["summary"] == "40-30-25-10 | 10-20-35-40"

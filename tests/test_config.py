@@ -51,11 +51,67 @@ def test_missing_file_and_bad_yaml_are_named(tmp_path):
     bad.write_text("name: [unclosed\n")
     with pytest.raises(ConfigError, match="not valid YAML"):
         load_scenario(bad)
+    garbage = tmp_path / "garbage.yaml"
+    garbage.write_bytes(bytes(range(128, 256)) * 4)
+    with pytest.raises(ConfigError, match="garbage.yaml' is not a text file"):
+        load_scenario(garbage)
+    with pytest.raises(ConfigError, match="is a directory"):
+        load_scenario(tmp_path)
 
 
-def test_unknown_network_profile_is_named():
-    with pytest.raises(ConfigError, match="network: no profile 'moon'"):
+@pytest.mark.parametrize("item, words", [
+    ("seed=[unclosed", "not plain YAML"),
+    ("seed=!!python/object/apply:os.system [echo hi]", "not plain YAML"),
+    ("robots.7.x=1", "does not fit the scenario"),
+    ("=1", "not a dotted key"),
+    ("a..b=1", "not a dotted key"),
+])
+def test_bad_overrides_are_named(item, words):
+    with pytest.raises(ConfigError, match=words):
+        load_scenario(PAPER, [item])
+
+
+@pytest.mark.parametrize("change, words", [
+    (["controller.dt=1e-300"], "below the smallest supported step"),
+    (["duration_s=1e12"], "at most 2000000 steps"),
+    (["controller.horizon=100000"], "exceeds 200"),
+    (["robots.0.x=1e100"], "robots.0: positions beyond"),
+    (["formation.goal.y=-1e7"], "formation.goal: positions beyond"),
+])
+def test_what_a_run_may_ask_for_is_bounded(change, words):
+    with pytest.raises(ConfigError, match=words):
+        load_scenario(PAPER, change)
+
+
+def test_unknown_network_profile_is_named_with_the_choices():
+    with pytest.raises(ConfigError, match="network: no shipped network 'moon' .shipped: .*lab_wifi"):
         load_scenario(PAPER, ["network=moon"])
+
+
+def test_an_override_refines_a_named_profile_instead_of_replacing_it():
+    base = load_scenario(PAPER, ["network=lab_wifi"]).network
+    s = load_scenario(PAPER, ["network=lab_wifi", "network.delay_ms=5"])
+    assert s.network.delay_ms == 5.0 and base.delay_ms == 2.0
+    assert s.network.model_dump(exclude={"delay_ms"}) == base.model_dump(exclude={"delay_ms"})
+    assert s.network.shared_medium is not None and s.network.loss.rate == 0.01
+
+
+def test_a_profile_name_is_never_a_path(tmp_path, monkeypatch):
+    outside = tmp_path / "x.yaml"
+    outside.write_text("name: outside\ndelay_ms: 7\n")
+    monkeypatch.chdir(tmp_path / "..")
+    for name in ("../x", "..", "a/../../x", "/etc/passwd"):
+        with pytest.raises(ConfigError, match="network"):
+            load_scenario(PAPER, [f"network={name}"])
+    # a profile of one's own is a file path, said so by its .yaml
+    assert load_scenario(PAPER, [f"network={outside}"]).network.delay_ms == 7.0
+
+
+def test_shipped_scenarios_load_by_name_from_anywhere(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert load_scenario("paper_example_n2") == load_scenario(PAPER)
+    with pytest.raises(ConfigError, match="no shipped scenario 'paper_example_n9'"):
+        load_scenario("paper_example_n9")
 
 
 def test_overrides_parse_yaml_values_and_reach_nested_keys():

@@ -21,9 +21,9 @@ import time
 import numpy as np
 import pytest
 
-from cosim.config import PROJECT_ROOT
+from tests.conftest import ROOT
 
-IDL = PROJECT_ROOT / "netem" / "messages.idl"
+IDL = ROOT / "netem" / "messages.idl"
 
 
 def compile_idl(text: str) -> dict[str, type]:

@@ -8,9 +8,9 @@ import shlex
 import pytest
 
 from cosim.cli import main
-from cosim.config import PROJECT_ROOT
+from tests.conftest import ROOT
 
-DOCS = [PROJECT_ROOT / "README.md", PROJECT_ROOT / "docs" / "architecture.md"]
+DOCS = [ROOT / "README.md", ROOT / "docs" / "architecture.md"]
 
 
 def _paths(text: str) -> set[str]:
@@ -21,7 +21,7 @@ def _paths(text: str) -> set[str]:
 
 @pytest.mark.parametrize("doc", DOCS, ids=lambda p: p.name)
 def test_named_files_exist(doc):
-    missing = sorted(p for p in _paths(doc.read_text()) if not (PROJECT_ROOT / p.split(":")[0]).exists())
+    missing = sorted(p for p in _paths(doc.read_text()) if not (ROOT / p.split(":")[0]).exists())
     assert not missing, f"{doc.name} names files that do not exist: {missing}"
 
 

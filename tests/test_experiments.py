@@ -10,15 +10,16 @@ import yaml
 
 from agents.codecs import make_codec
 from agents.settings import Bounds, CodecSettings
-from cosim.config import PROJECT_ROOT
+from cosim.config import model_path
 from cosim.experiments import compare, network
 from cosim.experiments.batch import run_one
 from cosim.outputs import MANIFEST
 from netem.links import wire_bytes
 from netem.messages import Candidate
 from netem.wire import payload_size
+from tests.conftest import ROOT
 
-PAPER = PROJECT_ROOT / "configs" / "scenarios" / "paper_example_n2.yaml"
+PAPER = ROOT / "configs" / "scenarios" / "paper_example_n2.yaml"
 
 
 @pytest.mark.slow
@@ -38,7 +39,8 @@ def test_example_writes_a_whole_directory_and_full_communication_is_most_accurat
 
 def _airtime_load(codec: dict, capacity_kbps: float, n: int, iterations: int, dt: float) -> float:
     """Fraction of the medium's time the candidates need: copies/s x airtime of one copy."""
-    c = make_codec(CodecSettings(**codec), 20, Bounds())
+    cs = CodecSettings(**codec)
+    c = make_codec(cs.model_copy(update={"model": str(model_path(cs))}) if model_path(cs) else cs, 20, Bounds())
     msg = Candidate(sender=0, k=0, p=0, codec=c.wire_id, model=c.fingerprint, code=bytes(c.payload_bytes))
     prof = network._medium(capacity_kbps)
     wire = wire_bytes(payload_size(msg), True, prof["mac_overhead_bytes"])

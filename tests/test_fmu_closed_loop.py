@@ -6,14 +6,15 @@ import numpy as np
 import pytest
 import yaml
 
-from cosim.config import PROJECT_ROOT, load_scenario, validate_scenario
+from cosim.config import load_scenario, validate_scenario
 from cosim.engines.inproc import run_inproc
 from cosim.plants.settings import FmuPlantSettings
 from fmus.builder import build_all
+from tests.conftest import ROOT
 
 pytestmark = pytest.mark.fmu
 
-SCENARIOS = PROJECT_ROOT / "configs" / "scenarios"
+SCENARIOS = ROOT / "configs" / "scenarios"
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +27,7 @@ def paper_runs(built):
     """The paper example as shipped (default plant: the kinematic FMU, FMI 2.0) and on FMI 3.0."""
     shipped = load_scenario(SCENARIOS / "paper_example_n2.yaml")
     doc = yaml.safe_load((SCENARIOS / "paper_example_n2.yaml").read_text())
-    fmi3 = validate_scenario({**doc, "plant": {"fmu": "fmus/build/fmi3/Unicycle.fmu"}})
+    fmi3 = validate_scenario({**doc, "plant": {"fmu": "fmi3/Unicycle.fmu"}})
     return shipped, run_inproc(shipped), run_inproc(fmi3)
 
 

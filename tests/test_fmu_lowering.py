@@ -14,10 +14,10 @@ import pytest
 
 pytest.importorskip("rumoca")
 
-from cosim.config import PROJECT_ROOT  # noqa: E402
 from fmus.modelica import ModelicaError, causalise, lower  # noqa: E402
+from tests.conftest import ROOT  # noqa: E402
 
-FMUS = PROJECT_ROOT / "fmus"
+FMUS = ROOT / "fmus"
 
 # paper section 5.2, written independently of fmus/DiffDriveRobot.mo
 MC, MR, RK, RW, IC, IX, II = 1.73, 0.0368, 0.12, 0.035, 0.01814878, 2.254e-5, 1.1466e-5

@@ -18,13 +18,14 @@ import numpy as np
 import pytest
 import yaml
 
-from cosim.config import PROJECT_ROOT, ConfigError, validate_scenario
+from cosim.config import ConfigError, validate_scenario
 from cosim.engines.inproc import run_inproc
 from cosim.plants import PlantError, make_plant
 from cosim.plants.fmu import FmuCallError, FmuMismatchError, FmuPlant
 from cosim.plants.settings import FmuPlantSettings
 from cosim.rundir import write_run
 from fmus.builder import build_all, build_model, fmu_path
+from tests.conftest import ROOT
 
 pytestmark = pytest.mark.fmu
 
@@ -71,7 +72,7 @@ def unicycle(**changes) -> FmuPlantSettings:
 
 
 def paper_doc(plant: dict, **changes) -> dict:
-    doc = yaml.safe_load((PROJECT_ROOT / "configs" / "scenarios" / "paper_example_n2.yaml").read_text())
+    doc = yaml.safe_load((ROOT / "configs" / "scenarios" / "paper_example_n2.yaml").read_text())
     doc.update(plant=plant, **changes)
     return doc
 

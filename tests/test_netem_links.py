@@ -13,14 +13,14 @@ import pytest
 import yaml
 from pydantic import ValidationError
 
-from cosim.config import PROJECT_ROOT, ConfigError, validate_scenario
+from cosim.config import ConfigError, validate_scenario
 from netem.dds_types import to_idl
 from netem.delivery import DeliveryQueue
 from netem.links import FRAGMENT_BYTES, Link, Medium, NodeEmulator, Server, derive_seed, packets_of, wire_bytes
 from netem.messages import Candidate, Input, Pose
 from netem.settings import NetworkProfile, SharedMedium
 from netem.wire import payload_size
-from tests.conftest import scenario_doc
+from tests.conftest import ROOT, scenario_doc
 
 
 def profile(**kw) -> NetworkProfile:
@@ -211,7 +211,7 @@ def test_seed_streams_are_distinct():
 @pytest.mark.parametrize("name", ["ideal", "lab_wifi", "congested_wifi", "bernoulli_10"])
 def test_shipped_profiles_resolve_by_name(name):
     s = validate_scenario(scenario_doc("paper_example_n2", network=name, plant={"model": "exact_unicycle"}))
-    raw = yaml.safe_load((PROJECT_ROOT / "configs" / "networks" / f"{name}.yaml").read_text())
+    raw = yaml.safe_load((ROOT / "configs" / "networks" / f"{name}.yaml").read_text())
     assert s.network.name == raw["name"] == name
     assert s.network.is_ideal == (name == "ideal")
 

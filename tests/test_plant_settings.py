@@ -2,19 +2,19 @@
 
 from __future__ import annotations
 
-import os
+from pathlib import Path
 
 import pytest
 import yaml
 
-from cosim.config import PROJECT_ROOT, ConfigError, Scenario, load_scenario, validate_scenario
+from cosim.config import ConfigError, Scenario, dump_scenario, load_scenario, validate_scenario
 from cosim.plants.settings import DEFAULT_FMU, ExactPlantSettings, FmuPlantSettings
-
-SCENARIOS = PROJECT_ROOT / "configs" / "scenarios"
+from fmus import build_dir
+from tests.conftest import SCENARIOS
 
 ISSUE_YAML = """
 plant:
-  fmu: fmus/build/DiffDriveRobot.fmu
+  fmu: DiffDriveRobot.fmu
   inputs: {v: v_d, omega: omega_d}            # FMU variable names
   outputs: {x: x, y: y, theta: theta}
   initial_pose: {x: x0, y: y0, theta: theta0}  # parameters set before initialisation
@@ -32,7 +32,7 @@ def test_the_issue_yaml_shape_validates():
     plant = yaml.safe_load(ISSUE_YAML)["plant"]
     s = validate_scenario(paper_doc(plant=plant))
     assert isinstance(s.plant, FmuPlantSettings)
-    assert s.plant.fmu == "fmus/build/DiffDriveRobot.fmu"
+    assert s.plant.fmu == str(build_dir() / "DiffDriveRobot.fmu")  # a shipped plant's build
     assert (s.plant.inputs.v, s.plant.inputs.omega) == ("v_d", "omega_d")
     assert (s.plant.outputs.x, s.plant.outputs.y, s.plant.outputs.theta) == ("x", "y", "theta")
     assert (s.plant.initial_pose.x, s.plant.initial_pose.theta) == ("x0", "theta0")
@@ -41,7 +41,7 @@ def test_the_issue_yaml_shape_validates():
 
 def test_fmu_is_the_only_required_key_and_mapping_defaults_are_the_shipped_names():
     s = validate_scenario(paper_doc(plant={"fmu": "x.fmu"}))
-    assert s.plant == FmuPlantSettings(fmu="x.fmu", inputs={"v": "v_d", "omega": "omega_d"},
+    assert s.plant == FmuPlantSettings(fmu=str(Path("x.fmu").absolute()), inputs={"v": "v_d", "omega": "omega_d"},
                                        outputs={"x": "x", "y": "y", "theta": "theta"},
                                        initial_pose={"x": "x0", "y": "y0", "theta": "theta0"})
 
@@ -53,8 +53,8 @@ def test_exact_plant_is_chosen_by_its_model_key():
 
 def test_default_plant_is_the_kinematic_fmu():
     s = validate_scenario(paper_doc())
-    assert isinstance(s.plant, FmuPlantSettings) and s.plant.fmu == DEFAULT_FMU
-    assert Scenario.model_fields["plant"].default.fmu == "fmus/build/Unicycle.fmu"
+    assert isinstance(s.plant, FmuPlantSettings) and s.plant.fmu == str(build_dir() / DEFAULT_FMU)
+    assert Scenario.model_fields["plant"].default.fmu == "Unicycle.fmu"
 
 
 @pytest.mark.parametrize("plant, fragment", [
@@ -79,8 +79,9 @@ def test_fmu_errors_do_not_mention_the_other_plant_kind():
 def test_override_switches_the_plant_from_the_command_line(tmp_path):
     path = tmp_path / "s.yaml"
     path.write_text(yaml.safe_dump(paper_doc(plant={"model": "exact_unicycle"})))
-    s = load_scenario(path, ["plant={fmu: fmus/build/fmi3/Unicycle.fmu, parameters: {solver.rtol: 1.0e-10}}"])
+    s = load_scenario(path, ["plant={fmu: fmi3/Unicycle.fmu, parameters: {solver.rtol: 1.0e-10}}"])
     assert isinstance(s.plant, FmuPlantSettings) and s.plant.parameters == {"solver.rtol": 1e-10}
+    assert s.plant.fmu == str(build_dir() / "fmi3" / "Unicycle.fmu")
 
 
 def test_one_mapped_name_can_be_changed_alone():
@@ -94,22 +95,16 @@ def test_parameter_values_keep_their_yaml_type():
     assert type(p["n"]) is int and type(p["k"]) is float and type(p["on"]) is bool
 
 
-def test_relative_paths_resolve_against_cwd_first_then_the_project_root(tmp_path, monkeypatch):
+def test_paths_resolve_once_shipped_builds_to_the_build_directory_others_to_the_cwd(tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
-    nowhere = FmuPlantSettings(fmu="no/such/plant.fmu")  # stays as given: the error names it
-    assert str(nowhere.path()) == "no/such/plant.fmu"
-    # a file present only below the project root is found there (fmus/build is git-ignored)
-    probe = PROJECT_ROOT / "fmus" / "build" / "probe-settings-test.fmu"
-    probe.parent.mkdir(parents=True, exist_ok=True)
-    probe.write_bytes(b"")
-    try:
-        s = FmuPlantSettings(fmu="fmus/build/probe-settings-test.fmu")
-        assert s.path() == probe
-        # ... unless the working directory has it
-        (tmp_path / "fmus" / "build").mkdir(parents=True)
-        (tmp_path / "fmus" / "build" / "probe-settings-test.fmu").write_bytes(b"")
-        assert s.path().resolve() == (tmp_path / "fmus" / "build" / "probe-settings-test.fmu").resolve()
-    finally:
-        probe.unlink()
-    absolute = FmuPlantSettings(fmu=os.fspath(tmp_path / "abs.fmu"))
-    assert absolute.path() == tmp_path / "abs.fmu"
+    plant = lambda fmu: validate_scenario(paper_doc(plant={"fmu": fmu})).plant.fmu  # noqa: E731
+    assert plant("no/such/plant.fmu") == str(tmp_path / "no" / "such" / "plant.fmu")
+    assert plant(str(tmp_path / "abs.fmu")) == str(tmp_path / "abs.fmu")
+    assert plant("fmi3/DiffDriveRobot.fmu") == str(build_dir() / "fmi3" / "DiffDriveRobot.fmu")
+    # a plant of one's own with a shipped plant's name is still reachable as a path
+    assert plant("./Unicycle.fmu") == str(tmp_path / "Unicycle.fmu")
+    monkeypatch.setenv("DMPC_FMU_DIR", str(tmp_path / "fmus"))
+    assert plant("Unicycle.fmu") == str(tmp_path / "fmus" / "Unicycle.fmu")
+    # resolving is idempotent: the resolved scenario (a run's config.yaml) means the same again
+    s = validate_scenario(paper_doc(plant={"fmu": "Unicycle.fmu"}))
+    assert validate_scenario(yaml.safe_load(dump_scenario(s))) == s

@@ -14,9 +14,12 @@ from agents.settings import Bounds, CodecSettings
 
 
 def make_codec(settings: CodecSettings, horizon: int, bounds: Bounds) -> Codec:
-    """The codec a scenario asks for (model files default to the shipped ones in configs/models)."""
+    """The codec a scenario asks for; ``settings.model`` is the path of its model card (the scenario
+    loader fills in the shipped default)."""
     lower = np.array([bounds.v[0], bounds.omega[0]])
     upper = np.array([bounds.v[1], bounds.omega[1]])
+    if settings.name in ("autoencoder", "pca") and settings.model is None:
+        raise ModelFileError(f"codec.model: the {settings.name} codec needs a model card")
     if settings.name == "identity":
         return IdentityCodec(horizon, settings.dtype)
     if settings.name == "autoencoder":

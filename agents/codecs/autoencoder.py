@@ -23,10 +23,7 @@ from typing import Any, Callable, Optional
 import numpy as np
 
 from agents.codecs.base import Codec, CodecError
-from agents.codecs.modelfile import ModelFileError, bounds_scaling, check_bounds, field, read_model, resolve
-
-#: shipped default model card in configs/models
-DEFAULT_MODEL = "autoencoder.json"
+from agents.codecs.modelfile import ModelFileError, bounds_scaling, check_bounds, field, read_model
 
 
 def _sigmoid(x: np.ndarray, out: np.ndarray) -> np.ndarray:
@@ -121,9 +118,9 @@ class AutoencoderCodec(Codec):
         self._id = f"autoencoder{self.code_length}/{digest}/{self.wire_dtype.name}"
 
     @classmethod
-    def from_file(cls, model: Optional[str], horizon: int, lower: np.ndarray, upper: np.ndarray,
+    def from_file(cls, path: str | Path, horizon: int, lower: np.ndarray, upper: np.ndarray,
                   dtype: str = "float64", code_length: Optional[int] = None) -> "AutoencoderCodec":
-        path = resolve(model, DEFAULT_MODEL)
+        path = Path(path)
         card, arrays = read_model(path, "autoencoder")
         codec = cls(card, arrays, path, horizon, np.asarray(lower), np.asarray(upper), dtype)
         if code_length is not None and code_length != codec.code_length:

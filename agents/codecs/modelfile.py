@@ -1,6 +1,7 @@
 """Codec model files: a small ``.npz`` of weights beside a JSON model card.
 
-The card is the file a scenario names (``codec.model``); it says what the arrays
+The card is the file a scenario names (``codec.model``, resolved to a path by the
+scenario loader, :func:`cosim.config.model_path`); it says what the arrays
 mean (architecture, normalisation, code length), where they came from (data set
 hash, seed, losses, versions) and carries a digest of the arrays, so a weights
 file that does not belong to its card is refused. Reading needs numpy and json
@@ -13,7 +14,7 @@ import hashlib
 import json
 import os
 from pathlib import Path
-from typing import Any, Mapping, Optional
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -21,8 +22,6 @@ from agents.codecs.base import CodecError
 
 #: version tag of the card layout; bump when a field changes meaning
 FORMAT = "dmpc-codec-model/1"
-#: where the shipped models live (the repository's configs/models)
-MODELS_DIR = Path(__file__).resolve().parents[2] / "configs" / "models"
 
 
 class ModelFileError(CodecError):
@@ -37,25 +36,6 @@ def weights_digest(arrays: Mapping[str, np.ndarray]) -> str:
         h.update(f"{name}|{a.dtype.str}|{a.shape}|".encode())
         h.update(a.tobytes())
     return h.hexdigest()
-
-
-def resolve(model: Optional[str], default: str) -> Path:
-    """The card a setting names: as given (cwd-relative), else below the project root or
-    configs/models; ``None`` means the shipped default. A stem or ``.npz`` name finds its ``.json``."""
-    if model is None:
-        path = MODELS_DIR / default
-    else:
-        path = Path(model).expanduser()
-        if path.suffix != ".json":
-            path = path.with_suffix(".json")
-        if not path.is_absolute() and not path.exists():
-            for root in (MODELS_DIR.parents[1], MODELS_DIR):
-                if (root / path).exists():
-                    path = root / path
-                    break
-    if not path.is_file():
-        raise ModelFileError(f"model card {str(path)!r} does not exist")
-    return path
 
 
 def write_model(card_path: str | Path, card: dict[str, Any], arrays: Mapping[str, np.ndarray]) -> Path:
@@ -77,6 +57,9 @@ def write_model(card_path: str | Path, card: dict[str, Any], arrays: Mapping[str
 
 def read_model(card_path: Path, kind: str) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     """Card and arrays of a model of ``kind`` ('autoencoder', 'pca'); checks format and digest."""
+    card_path = Path(card_path)
+    if not card_path.is_file():
+        raise ModelFileError(f"model card {str(card_path)!r} does not exist")
     try:
         card = json.loads(card_path.read_text())
     except (OSError, json.JSONDecodeError) as err:

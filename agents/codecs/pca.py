@@ -16,9 +16,8 @@ from typing import Any, Optional
 import numpy as np
 
 from agents.codecs.base import Codec, CodecError
-from agents.codecs.modelfile import ModelFileError, bounds_scaling, check_bounds, read_model, resolve
+from agents.codecs.modelfile import ModelFileError, bounds_scaling, check_bounds, read_model
 
-DEFAULT_MODEL = "pca.json"
 DEFAULT_CODE_LENGTH = 10
 
 
@@ -55,9 +54,9 @@ class PCACodec(Codec):
         self._id = f"pca{code_length}/{digest}/{self.wire_dtype.name}"
 
     @classmethod
-    def from_file(cls, model: Optional[str], horizon: int, lower: np.ndarray, upper: np.ndarray,
+    def from_file(cls, path: str | Path, horizon: int, lower: np.ndarray, upper: np.ndarray,
                   code_length: Optional[int] = None, dtype: str = "float64") -> "PCACodec":
-        path = resolve(model, DEFAULT_MODEL)
+        path = Path(path)
         card, arrays = read_model(path, "pca")
         k = DEFAULT_CODE_LENGTH if code_length is None else code_length
         return cls(card, arrays, path, horizon, np.asarray(lower), np.asarray(upper), k, dtype)

@@ -24,6 +24,6 @@ controller:
   dt: 0.25
   iterations: 3
 plant:
-  fmu: fmus/build/DiffDriveRobot.fmu
+  fmu: DiffDriveRobot.fmu
 codec:
   name: identity

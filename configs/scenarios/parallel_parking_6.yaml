@@ -30,7 +30,7 @@ controller:
   dt: 0.25
   iterations: 3
 plant:
-  fmu: fmus/build/DiffDriveRobot.fmu
+  fmu: DiffDriveRobot.fmu
   inputs: {v: v_d, omega: omega_d}
   outputs: {x: x, y: y, theta: theta}
   initial_pose: {x: x0, y: y0, theta: theta0}

@@ -23,7 +23,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                                             "else $DMPC_FMU_DIR or ~/.cache/dmpc-cosim/fmus)")
     b.set_defaults(func=build_main)
     c = fsub.add_parser("check", help="print an FMU's variables and whether it fits the plant interface")
-    c.add_argument("path", help="the .fmu file")
+    c.add_argument("path", help="the .fmu file, or a shipped plant's build name (Unicycle.fmu, fmi3/Unicycle.fmu, ...)")
     c.add_argument("--scenario", help="take the variable mapping from this scenario's plant section")
     c.set_defaults(func=check_main)
 
@@ -55,21 +55,21 @@ def check_main(args: argparse.Namespace) -> int:
     from rich.console import Console
     from rich.table import Table
 
-    from cosim.config import ConfigError, format_validation_error, load_scenario
+    from cosim.config import ConfigError, fmu_path, format_validation_error, load_scenario
     from cosim.plants.fmu import fit_problems, read_description
     from cosim.plants.settings import FmuPlantSettings
 
     try:
-        settings = FmuPlantSettings(fmu=args.path)
+        settings = FmuPlantSettings(fmu=str(fmu_path(args.path)))
     except ValidationError as err:
         raise ConfigError(f"{args.path}: {format_validation_error(err)}") from None
     if args.scenario:
         plant = load_scenario(args.scenario).plant
         if not isinstance(plant, FmuPlantSettings):
             raise ConfigError(f"--scenario {args.scenario}: its plant is not an FMU")
-        settings = plant.model_copy(update={"fmu": args.path})
+        settings = plant.model_copy(update={"fmu": settings.fmu})
     md = read_description(settings)
-    path = settings.path()
+    path = Path(settings.fmu)
     kind = "Co-Simulation" if md.coSimulation else "Model Exchange only"
     table = Table(title=f"{path}: {md.modelName}, FMI {md.fmiVersion}, {kind}", title_justify="left")
     for col in ("vr", "name", "causality", "variability", "type", "start", "unit", "description"):

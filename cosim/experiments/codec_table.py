@@ -27,12 +27,11 @@ from typing import Any, Optional
 
 import numpy as np
 
-from cosim.config import PROJECT_ROOT, ConfigError
+from cosim.config import ConfigError
 from cosim.outputs import mark_directory
 
 LENGTHS = (3, 5, 8, 10, 15)
 TASK_SEEDS = tuple(range(10))
-PAPER = PROJECT_ROOT / "configs" / "scenarios" / "paper_example_n2.yaml"
 
 
 @dataclass(frozen=True)
@@ -48,7 +47,7 @@ class CodecRow:
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("codec-table", help="closed-loop final cost by codec and code length (results/codec_table)")
     p.add_argument("--data", type=Path, default=Path("data") / "training" / "messages.parquet")
-    p.add_argument("--out", type=Path, default=PROJECT_ROOT / "results" / "codec_table")
+    p.add_argument("--out", type=Path, default=Path("results") / "codec_table")
     p.add_argument("--lengths", default=",".join(map(str, LENGTHS)), help="autoencoder/PCA code lengths")
     p.add_argument("--epochs", type=int, default=30, help="epochs of the per-length autoencoders")
     p.add_argument("--variants", default="paper,zero_exact",
@@ -63,9 +62,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 def task_docs(n_tasks: int) -> list[dict[str, Any]]:
     import yaml
 
+    from cosim.resources import shipped
     from cosim.tasks import random_task
 
-    paper = yaml.safe_load(PAPER.read_text())
+    paper = yaml.safe_load(shipped("scenario", "paper_example_n2", "scenario").read_text())
     docs = [paper]
     for seed in TASK_SEEDS[:n_tasks] if n_tasks <= len(TASK_SEEDS) else range(n_tasks):
         docs.append(random_task(seed, 2 + seed % 3, extent=20.0, duration_s=200.0))
@@ -130,7 +130,7 @@ def ensure_models(args: argparse.Namespace, lengths: list[int], variants: list[s
 
 
 def codec_rows(paths: dict[str, Path], lengths: list[int], variants: list[str]) -> list[CodecRow]:
-    from agents.codecs.modelfile import MODELS_DIR
+    from cosim.resources import root
 
     rows = [CodecRow("identity (full communication)", "identity", {"name": "identity"}, 40)]
     for v in variants:
@@ -139,12 +139,12 @@ def codec_rows(paths: dict[str, Path], lengths: list[int], variants: list[str]) 
                                  {"name": "autoencoder", "model": str(paths[f"{v}{k}"])}, k))
     for k in lengths:
         rows.append(CodecRow(f"PCA {k}", "pca", {"name": "pca", "model": str(paths["pca"]), "code_length": k}, k))
-    for shipped in sorted(MODELS_DIR.glob("autoencoder*.json")):
-        card = json.loads(shipped.read_text())
+    for card_path in sorted((root() / "models").glob("autoencoder*.json")):
+        card = json.loads(card_path.read_text())
         k = card["architecture"]["code_length"]
         variant = "zero-exact" if card.get("zero_exact") else "paper"
-        rows.append(CodecRow(f"{shipped.name} ({variant}, shipped, {card['training']['epochs']} epochs)",
-                             "shipped", {"name": "autoencoder", "model": str(shipped)}, k))
+        rows.append(CodecRow(f"{card_path.name} ({variant}, shipped, {card['training']['epochs']} epochs)",
+                             "shipped", {"name": "autoencoder", "model": str(card_path)}, k))
     out = []
     for r in rows:
         for dtype in ("float64", "float16"):

@@ -30,11 +30,10 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from cosim.config import PROJECT_ROOT
+from cosim.config import scenario_file
 from cosim.experiments.batch import Outcome, fmt, markdown_table, run_batch
 from cosim.record import time_below
 
-SCENARIOS = PROJECT_ROOT / "configs" / "scenarios"
 PAPER_AE = "configs/models/autoencoder_paper.json"  # the plain network; the default is zero-exact
 FC = {"codec": {"name": "identity"}}
 RC_ZERO_EXACT = {"codec": {"name": "autoencoder"}}
@@ -80,17 +79,17 @@ EXPERIMENTS = {
 def register(sub: argparse._SubParsersAction) -> None:
     for name, exp in EXPERIMENTS.items():
         p = sub.add_parser(name, help=f"{exp.help} (results/{name})")
-        p.add_argument("--scenario", type=Path, default=SCENARIOS / f"{exp.scenario}.yaml",
-                       help=f"scenario file (default: {exp.scenario})")
+        p.add_argument("--scenario", default=exp.scenario,
+                       help=f"scenario file or shipped scenario name (default: {exp.scenario})")
         p.add_argument("--duration", type=float, default=None, help="override duration_s")
-        p.add_argument("--out", type=Path, default=PROJECT_ROOT / "results" / name)
+        p.add_argument("--out", type=Path, default=Path("results") / name)
         p.add_argument("--workers", type=int, default=2)
         p.add_argument("--force", action="store_true", help="replace an earlier result of dmpc at --out")
         p.set_defaults(func=main, comparison=name)
 
 
-def jobs(exp: Comparison, scenario: Path, duration: float | None) -> list[tuple[str, dict]]:
-    base = yaml.safe_load(scenario.read_text())
+def jobs(exp: Comparison, scenario: str | Path, duration: float | None) -> list[tuple[str, dict]]:
+    base = yaml.safe_load(scenario_file(scenario).read_text())
     if duration is not None:
         base["duration_s"] = duration
     out = []

@@ -30,11 +30,9 @@ from pathlib import Path
 
 import yaml
 
-from cosim.config import PROJECT_ROOT, ConfigError
+from cosim.config import ConfigError, network_mapping, scenario_file
 from cosim.experiments.batch import Outcome, fmt, markdown_table, run_batch
 
-SCENARIO = PROJECT_ROOT / "configs" / "scenarios" / "parallel_parking_4.yaml"
-NETWORKS = PROJECT_ROOT / "configs" / "networks"
 CAPACITIES_KBPS = (500, 1000, 1500, 2000, 3000, 4000, 8000)
 LOSSES = (0.0, 0.05, 0.1, 0.2, 0.3, 0.4)
 
@@ -49,11 +47,11 @@ CODECS = {
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("network", help="FC vs RC over emulated Wi-Fi, capacity and loss sweeps (results/network)")
-    p.add_argument("--scenario", type=Path, default=SCENARIO, help="scenario file (default: parallel_parking_4)")
+    p.add_argument("--scenario", default="parallel_parking_4", help="scenario file or shipped name (default: parallel_parking_4)")
     p.add_argument("--profile", default="congested_wifi", help="network profile of the table (configs/networks)")
     p.add_argument("--duration", type=float, default=None, help="override duration_s")
     p.add_argument("--parts", default="table,capacity,loss", help="which parts to run")
-    p.add_argument("--out", type=Path, default=PROJECT_ROOT / "results" / "network")
+    p.add_argument("--out", type=Path, default=Path("results") / "network")
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--force", action="store_true", help="replace an earlier result of dmpc at --out")
     p.set_defaults(func=main)
@@ -98,15 +96,13 @@ def main(args: argparse.Namespace) -> int:
     parts = [p.strip() for p in args.parts.split(",") if p.strip()]
     if not parts or any(p not in ("table", "capacity", "loss") for p in parts):
         raise ConfigError(f"--parts: expected a subset of table,capacity,loss, got {args.parts!r}")
-    path = NETWORKS / f"{args.profile}.yaml"
-    if not path.is_file():
-        raise ConfigError(f"--profile: no network profile {args.profile!r} (looked for {path})")
-    base = yaml.safe_load(args.scenario.read_text())
+    profile = network_mapping(args.profile)
+    base = yaml.safe_load(scenario_file(args.scenario).read_text())
     if args.duration is not None:
         base["duration_s"] = args.duration
     check_directory(args.out, args.force)  # before hours of runs, not after
     t0 = time.perf_counter()
-    results = run_batch(jobs(base, yaml.safe_load(path.read_text()), parts), args.workers, "network runs")
+    results = run_batch(jobs(base, profile, parts), args.workers, "network runs")
     rows = [row(r) for r in results]
     with atomic_directory(args.out, args.force) as tmp:
         write_runs(tmp / "runs.csv", rows)

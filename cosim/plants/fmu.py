@@ -38,9 +38,9 @@ import numpy as np
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import fmi2CallbackLoggerTYPE
 
-from cosim.config import PROJECT_ROOT, ConfigError
 from cosim.plants.base import PlantError
 from cosim.plants.settings import FmuPlantSettings
+from dmpc.errors import ConfigError
 
 log = logging.getLogger(__name__)
 
@@ -78,12 +78,10 @@ def read_description(s: FmuPlantSettings):
     """The FMU's model description; FmuMismatchError when the file is missing or unreadable."""
     from fmpy import read_model_description
 
-    path = s.path()
+    path = Path(s.fmu)
     if not path.is_file():
-        where = sorted({str(Path.cwd()), str(PROJECT_ROOT)}) if not Path(s.fmu).is_absolute() else []
-        looked = f" (looked relative to {' and '.join(where)})" if where else ""
-        raise FmuMismatchError(f"plant.fmu: {s.fmu!r} not found{looked}; the shipped FMUs are "
-                               "built by `make fmus` (or `dmpc fmu build`)")
+        raise FmuMismatchError(f"plant.fmu: {s.fmu!r} not found; the shipped FMUs are built by `make fmus` "
+                               "(or `dmpc fmu build`)")
     try:
         return read_model_description(str(path), validate=False)
     except Exception as err:  # zipfile, lxml and fmpy raise many kinds
@@ -161,7 +159,7 @@ class Resolved:
 def resolve(s: FmuPlantSettings) -> Resolved:
     """Check the FMU against ``s``; FmuMismatchError with one message naming every problem."""
     md = read_description(s)
-    path = s.path()
+    path = Path(s.fmu)
     problems = fit_problems(md, s, path)
     if problems:
         raise FmuMismatchError(f"plant: FMU {path} does not fit the plant interface: " + "; ".join(problems))

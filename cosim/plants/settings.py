@@ -5,20 +5,20 @@ A scenario's ``plant`` section is one of
     plant: {model: exact_unicycle}                   # closed-form ZOH unicycle
 
     plant:
-      fmu: fmus/build/DiffDriveRobot.fmu            # FMI 2.0 or 3.0 Co-Simulation
+      fmu: DiffDriveRobot.fmu                       # FMI 2.0 or 3.0 Co-Simulation
       inputs: {v: v_d, omega: omega_d}              # FMU variable names
       outputs: {x: x, y: y, theta: theta}
       initial_pose: {x: x0, y: y0, theta: theta0}   # parameters set before initialisation
       parameters: {}                                # further start values by name
 
-told apart by the ``fmu`` key (:func:`plant_kind`). Whether the FMU exists and
-fits is checked when the plant is made (:mod:`cosim.plants.fmu`), not here, so
-a scenario can be validated before ``make fmus`` has run.
+told apart by the ``fmu`` key (:func:`plant_kind`). The loader
+(:func:`cosim.config.resolve_paths`) turns ``fmu`` into an absolute path; whether
+the FMU exists and fits is checked when the plant is made (:mod:`cosim.plants.fmu`),
+not here, so a scenario can be validated before ``make fmus`` has run.
 """
 
 from __future__ import annotations
 
-from pathlib import Path
 from typing import Any, Literal, Union
 
 from pydantic import BaseModel, ConfigDict, Field, StrictBool, StrictInt, field_validator
@@ -60,15 +60,16 @@ class FmuInitialPose(BaseModel):
 
 
 #: the kinematic plant FMU built by ``make fmus``: the default plant of every scenario
-DEFAULT_FMU = "fmus/build/Unicycle.fmu"
+DEFAULT_FMU = "Unicycle.fmu"
 
 
 class FmuPlantSettings(BaseModel):
     """A plant FMU stepped by the co-simulation master, one instance per robot."""
 
     model_config = _STRICT
-    fmu: str = Field(min_length=1, description="path of the .fmu; relative: to the working directory, "
-                                                "else to the project root")
+    fmu: str = Field(min_length=1, description="a shipped plant's build (Unicycle.fmu, fmi3/Unicycle.fmu, "
+                                                "DiffDriveRobot.fmu, ...) or the path of a .fmu, relative to "
+                                                "the working directory")
     inputs: FmuInputs = FmuInputs()
     outputs: FmuOutputs = FmuOutputs()
     initial_pose: FmuInitialPose = FmuInitialPose()
@@ -81,16 +82,6 @@ class FmuPlantSettings(BaseModel):
         if not v.lower().endswith(".fmu"):
             raise ValueError(f"must name a .fmu file (got {v!r})")
         return v
-
-    def path(self) -> Path:
-        """The FMU file: as given if it exists there, else relative to the project root."""
-        from cosim.config import PROJECT_ROOT  # late: cosim.config imports this module
-
-        p = Path(self.fmu).expanduser()
-        if p.is_absolute() or p.exists():
-            return p
-        rooted = PROJECT_ROOT / p
-        return rooted if rooted.exists() else p
 
 
 def plant_kind(v: Any) -> str:
