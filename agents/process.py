@@ -60,20 +60,6 @@ class LoopStats:
     wall_time_s: float = 0.0
     round_s: list[float] = field(default_factory=list)  # per iteration: publish -> inbox complete/deadline
 
-    def as_dict(self) -> dict:
-        r = np.array(self.round_s) if self.round_s else np.zeros(1)
-        return {
-            "steps_run": self.steps,
-            "skipped_steps": self.skipped_steps,
-            "input_resends": self.input_resends,
-            "candidate_resends": self.candidate_resends,
-            "pose_wait_s": self.pose_wait_s,
-            "wall_time_s": self.wall_time_s,
-            "round_ms_mean": float(1e3 * r.mean()),
-            "round_ms_p50": float(1e3 * np.percentile(r, 50)),
-            "round_ms_p95": float(1e3 * np.percentile(r, 95)),
-        }
-
 
 class AgentLoop:
     """Runs ``agent`` with ``policy`` over ``link`` for a run of ``steps`` steps."""
@@ -183,24 +169,3 @@ class AgentLoop:
                 return stop
             if self.resend_s and self._last_input is not None:
                 self._resend_last()
-
-
-def agent_stats(agent: Agent, policy: Policy) -> dict:
-    """Per-agent entries of ``summary.json`` (the keys of the in-process engine's report)."""
-    m, o, ps = agent.stats, agent.opt.stats, policy.stats
-    return {
-        "robot": agent.i,
-        "sent": m.sent,
-        "expected": m.expected,
-        "received": m.received,
-        "received_fraction": m.received_fraction,
-        "newer_used": m.newer,
-        "stale_used": m.stale,
-        "missing": m.missing,
-        "rejected": m.rejected,
-        "resends": ps.resends,
-        "deadline_misses": ps.deadline_misses,
-        "late_discarded": ps.late,
-        "armijo_failures": o.armijo_failures,
-        "eliminations": o.eliminations,
-    }

@@ -10,15 +10,15 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from agents.formation import FormationTask  # noqa: E402
 from cosim.record import RunRecord  # noqa: E402
-from cosim.wiring import task_of  # noqa: E402
 
 
 def plot_trajectories(rec: RunRecord, path: Path, arrows: int = 25) -> None:
     """Paths of all robots, heading arrows (opacity grows with time), goal poses."""
     s, kk = rec.scenario, rec.steps_done + 1
     z = rec.poses[:kk]
-    goal = task_of(s).desired_poses()
+    goal = FormationTask.from_settings(s.formation).desired_poses()
     fig, ax = plt.subplots(figsize=(6.5, 6))
     span = float(np.nanmax(np.ptp(z[:, :, :2].reshape(-1, 2), axis=0))) if kk > 1 else 1.0
     length = 0.04 * max(span, 1.0)

@@ -1,25 +1,26 @@
-"""The result of one run and its machine-readable summary (the schema of ``summary.json``).
+"""The result of one run: trajectories, costs and the reports of every participant.
 
 Time is the integer step k (t = k·δt). ``poses[k]`` is z(k) for k = 0..K,
 ``inputs[k]`` and ``costs[k]`` belong to control step k = 0..K-1, where
 ``costs[k, i]`` is J(z(k), u^[p̄](·|k)) unscaled, as agent i computes it from
-its own view after its last iteration of step k.
+its own view after its last iteration of step k. Its summary (``summary.json``)
+is :func:`cosim.summary.summarise`.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Optional
+from typing import TYPE_CHECKING, Any, Optional
 
 import numpy as np
 import pandas as pd
 
+from agents.report import AgentReport
 from cosim.config import Scenario
-from cosim.wiring import task_of
 
-#: thresholds of ``time_to_cost_below``
-COST_THRESHOLDS = (1e-4, 1e-8, 1e-12)
+if TYPE_CHECKING:
+    from cosim.summary import RunSummary
 
 
 @dataclass
@@ -33,9 +34,11 @@ class RunRecord:
     steps_done: int = 0
     wall_time_s: float = 0.0
     error: Optional[str] = None
-    agent_stats: list[dict[str, Any]] = field(default_factory=list)
+    agents: list[AgentReport] = field(default_factory=list)
     payload_bytes_per_message: int = 0
-    extra: dict[str, Any] = field(default_factory=dict)  # engine-specific summary entries
+    emulated_runtime_s: Optional[float] = None  # inproc: virtual time the run took
+    dds: Optional[dict[str, Any]] = None  # dds engine: how the processes ran
+    recorder: Optional[dict[str, Any]] = None  # dds engine: the recorder's capture check
     files: dict[str, Path] = field(default_factory=dict)  # run-directory name -> file/dir to move in
 
     @classmethod
@@ -46,7 +49,27 @@ class RunRecord:
 
     @property
     def complete(self) -> bool:
-        return self.error is None and self.steps_done == self.scenario.steps
+        """Every step ran, nothing failed, and every pose and cost stayed finite."""
+        return self.error is None and self.steps_done == self.scenario.steps and self.nonfinite_step() is None
+
+    def nonfinite_step(self) -> Optional[int]:
+        """The first step whose poses or agent 0's cost are not finite (a diverged run), if any."""
+        kk = self.steps_done
+        bad = ~np.isfinite(self.poses[: kk + 1]).all(axis=(1, 2))
+        bad[:kk] |= ~np.isfinite(self.costs[:kk, 0])
+        return int(np.argmax(bad)) if bad.any() else None
+
+    def failure(self) -> Optional[str]:
+        """Why the run is not complete (None if it is)."""
+        k = self.nonfinite_step()
+        diverged = f"the run diverged: non-finite pose or cost at step {k}" if k is not None else None
+        if self.error and diverged:
+            return f"{self.error}; {diverged}"
+        if self.error or diverged:
+            return self.error or diverged
+        if self.steps_done != self.scenario.steps:
+            return f"stopped after {self.steps_done} of {self.scenario.steps} steps"
+        return None
 
     def times(self) -> np.ndarray:
         return np.arange(self.scenario.steps + 1) * self.scenario.controller.dt
@@ -81,49 +104,8 @@ class RunRecord:
         })
 
     # -- summary ----------------------------------------------------------------------------
-    def summary(self) -> dict[str, Any]:
-        s = self.scenario
-        dt, kk = s.controller.dt, self.steps_done
-        task = task_of(s)
-        z_end = self.poses[kk]
-        goal = task.desired_poses()
-        cost0 = self.costs[:kk, 0]
-        sent = sum(a.get("sent", 0) for a in self.agent_stats)
-        expected = sum(a.get("expected", 0) for a in self.agent_stats)
-        received = sum(a.get("received", 0) for a in self.agent_stats)
-        out = {
-            "scenario": s.name,
-            "engine": s.engine,
-            "complete": self.complete,
-            "error": self.error,
-            "steps": kk,
-            "sim_time_s": kk * dt,
-            "wall_time_s": self.wall_time_s,
-            "real_time_factor": (kk * dt / self.wall_time_s) if self.wall_time_s > 0 else None,
-            "final_cost": _num(cost0[-1]) if kk else None,
-            "final_cost_per_agent": [_num(c) for c in self.costs[kk - 1]] if kk else [],
-            "final_position_error_m": [_num(e) for e in np.hypot(*(z_end[:, :2] - goal[:, :2]).T)],
-            "final_heading_error_rad": [_num(e) for e in np.abs(z_end[:, 2] - goal[:, 2])],
-            "time_to_cost_below": {f"{th:g}": time_below(cost0, th, dt) for th in COST_THRESHOLDS},
-            "messages_sent": sent,
-            "messages_expected": expected,
-            "messages_received": received,
-            "received_fraction": received / expected if expected else None,
-            "payload_bytes_per_message": self.payload_bytes_per_message,
-            "codec": s.codec.name,
-            "agents": self.agent_stats,
-        }
-        out.update(self.extra)
-        return out
+    def summary(self) -> "RunSummary":
+        """The typed summary of this run (:func:`cosim.summary.summarise`)."""
+        from cosim.summary import summarise
 
-
-def time_below(cost: np.ndarray, threshold: float, dt: float) -> Optional[float]:
-    """First t = kδt from which the cost stays below ``threshold`` to the end; None if never."""
-    above = np.flatnonzero(~(cost < threshold))
-    if len(cost) == 0 or (len(above) and above[-1] == len(cost) - 1):
-        return None
-    return float((above[-1] + 1) * dt) if len(above) else 0.0
-
-
-def _num(x: float) -> Optional[float]:
-    return float(x) if np.isfinite(x) else None
+        return summarise(self)

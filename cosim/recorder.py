@@ -164,7 +164,7 @@ def assemble_record(s, reports: dict[tuple[str, int], dict], error: Optional[str
         if rep.get("error"):
             errors.append(f"agent {i}: {rep['error']}")
         rec.payload_bytes_per_message = rep.get("payload_bytes", rec.payload_bytes_per_message)
-    rec.agent_stats = agents
+    rec.agents = agents
     if errors:
         rec.error = "; ".join(dict.fromkeys(errors))
     return rec

@@ -133,10 +133,10 @@ exec {sys.executable} "$@"
     t0 = time.monotonic()
     rec = run_dds(paper(engine="dds"), python=str(wrapper), grace_s=3.0)
     took = time.monotonic() - t0
-    run_id = rec.extra["dds"]["run_id"]
+    run_id = rec.dds["run_id"]
     assert not rec.complete
     assert "agent1 exited with code 3" in rec.error and "simulated crash" in rec.error
-    assert all(c is not None for c in rec.extra["dds"]["exit_codes"].values())
+    assert all(c is not None for c in rec.dds["exit_codes"].values())
     assert processes_of(run_id) == []
     assert took < 25.0
 
@@ -224,7 +224,7 @@ def test_realtime_pacing_keeps_one_dt_per_step():
     ref = run_inproc(paper(duration_s=5))
     rec = run_dds(s)
     assert rec.complete, rec.error
-    assert rec.extra["dds"]["input_misses"] == 0
+    assert rec.dds["input_misses"] == 0
     assert abs(rec.wall_time_s - 5.0) <= 0.05 * 5.0
     # an ideal network and fast agents: the same numbers as lock-step
     assert np.max(np.abs(rec.poses - ref.poses)) <= 1e-12

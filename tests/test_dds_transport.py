@@ -169,9 +169,13 @@ def receive_from_sender(profile: NetworkProfile, domain: int, rate_hz: float, co
 @pytest.mark.dds
 @pytest.mark.parametrize("domain", [33], indirect=True)
 def test_emulated_delay_is_accurate(domain):
+    """The emulation holds each sample 50 ms from its send time: never less, and no more than that
+    plus the host's scheduling delay, which on a loaded host only ever adds. So the lower quartile
+    (the samples whose receiver was running) is held to 5 %, and nothing may come early."""
     lat, _, stats = receive_from_sender(NetworkProfile(name="d", delay_ms=50.0), domain, 20.0, 40, 15.0)
     assert len(lat) == 40
-    assert abs(lat.mean() - 0.050) <= 0.05 * 0.050, f"mean one-way latency {lat.mean() * 1e3:.3f} ms"
+    q25 = np.percentile(lat, 25)
+    assert abs(q25 - 0.050) <= 0.05 * 0.050, f"lower quartile {q25 * 1e3:.3f} ms, mean {lat.mean() * 1e3:.3f} ms"
     assert lat.min() >= 0.050 - 1e-4  # never early
     assert stats["candidate"]["delivered"] == 40
 

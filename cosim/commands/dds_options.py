@@ -3,18 +3,15 @@
 Every process of one run must agree on: the scenario (file + ``--set``), the DDS
 domain id and run id, the network (loopback, or an interface and the peers'
 addresses for robots on a real network), and who takes part (``--recorders``).
-Kept import-light: ``dmpc`` imports this for every command.
+Kept import-light: ``dmpc`` imports this for every command. What the options
+mean at run time is :class:`cosim.engines.roles.ProcessOptions`.
 """
 
 from __future__ import annotations
 
 import argparse
-import signal
-from dataclasses import dataclass
-from typing import Optional
 
-#: default bound on start-up (participant discovery and the ready handshake), s
-READY_TIMEOUT_S = 20.0
+from cosim.engines.roles import READY_TIMEOUT_S, ProcessOptions
 
 
 def add_process_arguments(p: argparse.ArgumentParser) -> None:
@@ -35,27 +32,8 @@ def add_process_arguments(p: argparse.ArgumentParser) -> None:
                    help="bound on the whole run, s (default: 3 x duration + 60)")
 
 
-@dataclass(frozen=True)
-class ProcessOptions:
-    domain_id: int
-    run_id: str
-    interface: str
-    peers: tuple[str, ...]
-    recorders: int
-    ready_timeout_s: float
-    timeout_s: Optional[float]
-
-    def network(self, n_agents: int):
-        from netem.ddsconfig import DdsNetwork
-
-        peers = self.peers or (("127.0.0.1",) if self.interface == "lo" else ())
-        return DdsNetwork(self.interface, tuple(peers), max_participants=n_agents + 2 + self.recorders + 4)
-
-    def run_timeout(self, duration_s: float) -> float:
-        return self.timeout_s if self.timeout_s is not None else 3.0 * duration_s + 60.0
-
-
 def process_options(args: argparse.Namespace) -> ProcessOptions:
+    """The options of the parsed command line, checked (ConfigError naming the option)."""
     from cosim.config import ConfigError
 
     if args.recorders < 0:
@@ -68,17 +46,3 @@ def process_options(args: argparse.Namespace) -> ProcessOptions:
                           args.ready_timeout, args.timeout)
 
 
-def network_of(opts: ProcessOptions, n_agents: int):
-    """The DDS network settings (invalid ones raise DdsConfigError, a ConfigError: exit code 2)."""
-    from netem.ddsconfig import check_domain_id
-
-    check_domain_id(opts.domain_id)
-    return opts.network(n_agents)
-
-
-def terminate_on_sigterm() -> None:
-    """SIGTERM (the launcher stopping us) unwinds like Ctrl-C, so reports still go out."""
-    def handler(signum, frame):
-        raise KeyboardInterrupt(f"signal {signum}")
-
-    signal.signal(signal.SIGTERM, handler)

@@ -32,8 +32,8 @@ import time
 from pathlib import Path
 from typing import Callable, Optional
 
-from cosim.commands.dds_options import READY_TIMEOUT_S
 from cosim.config import Scenario, dump_scenario
+from cosim.engines.roles import READY_TIMEOUT_S
 from cosim.record import RunRecord
 from cosim.recorder import assemble_record, samples_file
 from netem.dds import AGENT, RECORDER, SIM, LauncherNode, Roster, clock
@@ -136,9 +136,9 @@ def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Opti
                 ch.close()
     rec = assemble_record(s, reports, error=failure)
     recorder = reports.get((RECORDER, 0), {})
-    rec.extra["recorder"] = recorder.get("recorder")
+    rec.recorder = recorder.get("recorder")
     sim = reports.get((SIM, 0), {})
-    rec.extra["dds"] = {
+    rec.dds = {
         "domain_id": lease.domain_id,
         "run_id": run_id,
         "network": s.network.name,

@@ -20,7 +20,7 @@ import time
 from typing import Callable, Optional
 
 from agents.policies import CommunicationTimeout, make_policy
-from agents.process import agent_stats
+from agents.report import agent_report
 from cosim.config import Scenario
 from cosim.plants import PlantError, make_plant
 from cosim.record import RunRecord
@@ -89,9 +89,9 @@ def run_inproc(s: Scenario, progress: Optional[Progress] = None, tap: Optional[T
         rec.wall_time_s = time.perf_counter() - t0
     # virtual time the run would have taken with zero compute time (longer than T when
     # waiting for messages made steps overrun δt; meaningful with a network profile)
-    rec.extra["emulated_runtime_s"] = max([rec.steps_done * c.dt] + [ep.now() for ep in endpoints])
-    rec.agent_stats = [agent_stats(a, pol) for a, pol in zip(agents, policies)]
-    for report, ep in zip(rec.agent_stats, endpoints):
+    rec.emulated_runtime_s = max([rec.steps_done * c.dt] + [ep.now() for ep in endpoints])
+    rec.agents = [agent_report(a, pol) for a, pol in zip(agents, policies)]
+    for report, ep in zip(rec.agents, endpoints):
         report["resends"] += ep.repeats
     return rec
 

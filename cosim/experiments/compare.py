@@ -32,7 +32,7 @@ import yaml
 
 from cosim.config import scenario_file
 from cosim.experiments.batch import Outcome, fmt, markdown_table, run_batch
-from cosim.record import time_below
+from cosim.summary import time_below
 
 PAPER_AE = "configs/models/autoencoder_paper.json"  # the plain network; the default is zero-exact
 FC = {"codec": {"name": "identity"}}

@@ -1,0 +1,275 @@
+"""The three process roles of a DDS run: the simulator, an agent and the recorder.
+
+``dmpc sim``, ``dmpc agent`` and ``dmpc record`` (:mod:`cosim.commands`) parse
+their arguments into :class:`ProcessOptions` and call :func:`run_sim_process`,
+:func:`run_agent_process` or :func:`run_recorder_process`; the launcher of
+:mod:`cosim.engines.dds` starts exactly those commands as child processes. Each
+role wires its DDS transport (:mod:`netem.dds`) to the loop it runs (the
+simulator of :mod:`cosim.sim_process`, the agent loop of :mod:`agents.process`,
+the recording of :mod:`cosim.recorder`), publishes its final report and signs
+off, DONE or FAILED with the reason. Every wait is bounded.
+
+Exit codes: 0 done (or stopped by the run), 1 failed, 130 interrupted.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import socket
+import tempfile
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Optional
+
+log = logging.getLogger(__name__)
+
+#: default bound on start-up (participant discovery and the ready handshake), s
+READY_TIMEOUT_S = 20.0
+#: at most this often a PROGRESS command (for the launcher's progress bar), s
+PROGRESS_EVERY_S = 0.25
+#: after STOP, bound on waiting for the simulator's and agents' final reports, s
+REPORT_TIMEOUT_S = 15.0
+
+
+@dataclass(frozen=True)
+class ProcessOptions:
+    domain_id: int
+    run_id: str
+    interface: str
+    peers: tuple[str, ...]
+    recorders: int
+    ready_timeout_s: float
+    timeout_s: Optional[float]
+
+    def network(self, n_agents: int):
+        from netem.ddsconfig import DdsNetwork
+
+        peers = self.peers or (("127.0.0.1",) if self.interface == "lo" else ())
+        return DdsNetwork(self.interface, tuple(peers), max_participants=n_agents + 2 + self.recorders + 4)
+
+    def run_timeout(self, duration_s: float) -> float:
+        return self.timeout_s if self.timeout_s is not None else 3.0 * duration_s + 60.0
+
+
+def network_of(opts: "ProcessOptions", n_agents: int):
+    """The DDS network settings (invalid ones raise DdsConfigError, a ConfigError: exit code 2)."""
+    from netem.ddsconfig import check_domain_id
+
+    check_domain_id(opts.domain_id)
+    return opts.network(n_agents)
+
+
+def terminate_on_sigterm() -> None:
+    """SIGTERM (the launcher stopping us) unwinds like Ctrl-C, so reports still go out."""
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    signal.signal(signal.SIGTERM, handler)
+
+
+def run_sim_process(s, opts, network, input_timeout_s=None) -> int:
+    from cosim.plants import PlantError, make_plant
+    from cosim.sim_process import InputTimeout, Simulator
+    from cosim.wiring import initial_poses
+    from netem.dds import AGENT, RECORDER, DdsError, Roster, RunStopped, SimTransport
+    from netem.messages import CommandKind, ReadyState
+
+    terminate_on_sigterm()
+    c, net = s.controller, s.network
+    roster = Roster(s.n, opts.recorders)
+    tr = SimTransport(roster, profile=net, seed=s.seed, domain_id=opts.domain_id, run_id=opts.run_id,
+                      network=network)
+    last = [0.0]
+
+    def on_step(k: int) -> None:
+        now = time.monotonic()
+        if now - last[0] >= PROGRESS_EVERY_S or k == s.steps:
+            last[0] = now
+            tr.command(CommandKind.PROGRESS, k)
+
+    error = None
+    code = 0
+    ready = {}
+    sim = None
+    try:
+        plant = make_plant(s.plant, initial_poses(s), c.dt)
+        sim = Simulator(plant, tr, n=s.n, steps=s.steps, dt=c.dt, pacing=s.pacing,
+                        input_timeout_s=input_timeout_s or c.iterations * s.policy.max_wait_s + 10.0,
+                        pose_resend_s=(s.policy.resend_ms / 1e3) if net.can_lose and "pose" in net.topics else None,
+                        on_step=on_step)
+        try:
+            ready["matched_s"] = tr.wait_matched(opts.ready_timeout_s)
+            tr.announce(ReadyState.READY)
+            peers = [(AGENT, i) for i in range(s.n)] + [(RECORDER, i) for i in range(opts.recorders)]
+            ready["peers_ready_s"] = tr.wait_ready(peers, opts.ready_timeout_s)
+            tr.command(CommandKind.START)
+            sim.run()
+        finally:
+            plant.close()
+    except (DdsError, InputTimeout, PlantError, RunStopped) as err:
+        error, code = f"{type(err).__name__}: {err}", 1
+    except KeyboardInterrupt:
+        error, code = "interrupted", 130
+    finally:
+        report = sim.result.as_report() if sim is not None else {"steps_done": 0, "error": None}
+        if error:
+            report["error"] = error
+        report.update({
+            "pacing": s.pacing,
+            "cpu_s": time.process_time(),
+            "ready": ready,
+            "published": {"pose": tr.seq.get("pose", 0)},
+            "netem": tr.netem_stats(),
+            "host": socket.gethostname(),
+            "pid": os.getpid(),
+        })
+        if sim is not None and sim.result.step_wall_s:
+            report["step_ms_mean"] = 1e3 * sum(sim.result.step_wall_s) / len(sim.result.step_wall_s)
+        try:
+            tr.report(report)
+            tr.command(CommandKind.STOP, report["steps_done"], error or "done")
+            tr.sign_off(error)
+        finally:
+            tr.close()
+    if error:
+        print(f"dmpc sim: {error}", flush=True)
+    return code
+
+
+def run_agent_process(s, robot: int, opts, network) -> int:
+    from agents.codecs import CodecError
+    from agents.policies import CommunicationTimeout, make_policy
+    from agents.process import AgentLoop, PoseTimeout
+    from agents.report import agent_report
+    from cosim.wiring import make_agent
+    from netem.dds import AgentTransport, DdsError, Roster, RunStopped
+    from netem.messages import ReadyState
+
+    terminate_on_sigterm()
+    t_start = time.perf_counter()
+    agent = make_agent(s, robot)  # compiles/loads the cost before the handshake
+    policy = make_policy(s.policy, s.controller)
+    c, net = s.controller, s.network
+    tr = AgentTransport(robot, Roster(s.n, opts.recorders), profile=net, seed=s.seed,
+                        domain_id=opts.domain_id, run_id=opts.run_id, network=network)
+    per_step_bound = c.iterations * s.policy.max_wait_s + 10.0
+    loop = AgentLoop(agent, policy, tr, steps=s.steps, iterations=c.iterations,
+                     first_pose_timeout_s=opts.ready_timeout_s + per_step_bound, pose_timeout_s=per_step_bound,
+                     # while waiting for the next poses, re-send only what someone may be stuck on:
+                     # lock-step, the simulator waits for every input (realtime: it holds the last one);
+                     # with "wait", a peer waits for our last candidate (no-wait peers have deadlines)
+                     resend_s=(s.policy.resend_ms / 1e3) if net.can_lose else None,
+                     resend_input="input" in net.topics and s.pacing == "lockstep",
+                     resend_candidate="candidate" in net.topics and s.policy.name == "wait")
+    error = stopped = None
+    code = 0
+    ready_s = None
+    try:
+        ready_s = tr.wait_matched(opts.ready_timeout_s)
+        tr.announce(ReadyState.READY)
+        loop.run()
+        cmd = loop.linger(tr.wait_stop, per_step_bound)
+        stopped = cmd.reason if cmd is not None else None
+        if cmd is None:
+            log.warning("agent %d: no STOP within %g s after the last step", robot, per_step_bound)
+    except RunStopped as err:
+        stopped = str(err)
+    except (DdsError, PoseTimeout, CommunicationTimeout, CodecError) as err:
+        error, code = f"{type(err).__name__}: {err}", 1
+    except KeyboardInterrupt:
+        error, code = "interrupted", 130
+    finally:
+        report = agent_report(agent, policy, loop.stats)
+        report.update({
+            "error": error,
+            "stopped": stopped,
+            "ready_s": ready_s,
+            "process_wall_time_s": time.perf_counter() - t_start,
+            "cpu_s": time.process_time(),
+            "payload_bytes": agent.codec.payload_bytes,
+            "published": {t: n for t, n in tr.seq.items() if t in ("candidate", "input")},
+            "netem": tr.netem_stats(),
+            "host": socket.gethostname(),
+            "pid": os.getpid(),
+        })
+        try:
+            tr.report(report)
+            tr.sign_off(error)
+        finally:
+            tr.close()
+    if error:
+        print(f"dmpc agent {robot}: {error}", flush=True)
+    return code
+
+
+def run_recorder_process(s, opts, network, ident: int = 0, out: Path | None = None,
+                         samples_dir: Path | None = None, force: bool = False) -> int:
+    from cosim.recorder import Recording, assemble_record
+    from netem.dds import AGENT, SIM, DdsError, RecorderTap, Roster, RunStopped, clock
+    from netem.messages import ReadyState
+
+    terminate_on_sigterm()
+    if samples_dir is not None:
+        work = Path(samples_dir)
+    else:  # a fresh sibling of the run directory, moved into it at the end
+        out = Path(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        work = Path(tempfile.mkdtemp(prefix=f"{out.name}.samples-", dir=out.parent))
+    recording = Recording(work)
+    tap = RecorderTap(Roster(s.n, max(1, opts.recorders)), ident, domain_id=opts.domain_id,
+                      run_id=opts.run_id, network=network, on_sample=recording.add)
+    expected = [(SIM, 0)] + [(AGENT, i) for i in range(s.n)]
+    error = None
+    code = 0
+    t0 = clock()
+    try:
+        try:
+            tap.wait_matched(opts.ready_timeout_s)
+            tap.announce(ReadyState.READY)
+        except RunStopped as err:  # stopped during start-up: still collect what there is
+            error, code = f"stopped during start-up: {err}", 1
+        end = t0 + opts.ready_timeout_s + opts.run_timeout(s.duration_s)
+        while tap.stop is None and clock() < end:
+            tap.idle(0.1)
+        if tap.stop is None:
+            error, code = f"no STOP within the run bound ({end - t0:.0f} s)", 1
+        # reports of everyone who took part (a process never seen will not report)
+        report_end = clock() + REPORT_TIMEOUT_S
+        while clock() < report_end and any(key not in tap.reports for key in expected if key in tap.peer_states):
+            tap.sleep(0.05)
+        tap.sleep(0.1)  # stragglers still in flight
+        missing = [f"{r} {i}" for r, i in expected if (r, i) not in tap.reports]
+        if missing and error is None:
+            error, code = f"no final report from {', '.join(missing)}", 1
+    except DdsError as err:
+        error, code = f"{type(err).__name__}: {err}", 1
+    except KeyboardInterrupt:
+        error, code = "interrupted", 130
+    finally:
+        files = recording.close()
+        summary = recording.summary(tap.reports)
+        try:
+            tap.report({"recorder": summary, "error": error, "files": sorted(files),
+                        "host": socket.gethostname(), "pid": os.getpid(), "wall_time_s": clock() - t0, "cpu_s": time.process_time()})
+            tap.sign_off(error)
+        finally:
+            reports = dict(tap.reports)
+            tap.close()
+    if out is not None:
+        from cosim.rundir import write_run
+
+        rec = assemble_record(s, reports, error=error)
+        rec.recorder = summary
+        write_run(rec, out, extra_files=files, force=force)
+        try:
+            work.rmdir()
+        except OSError:
+            pass
+        print(f"run directory: {out}")
+        code = code or (0 if rec.complete else 1)
+    if error:
+        print(f"dmpc record: {error}", flush=True)
+    return code
