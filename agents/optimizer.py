@@ -3,7 +3,7 @@
 One :class:`DistributedOptimizer` per agent. It holds the agent's own *view* of
 every robot's candidate input trajectory: under full communication all views
 are bit-identical; with a lossy codec or lost messages they differ, and each
-agent does its own convex-like check on its own view (DESIGN.md).
+agent does its own convex-like check on its own view (docs/algorithm.md).
 
 One iteration is split in two so that the communication can happen between:
 :meth:`propose` (projected gradient, Armijo backtracking, weighted candidate,

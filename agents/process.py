@@ -1,6 +1,6 @@
 """The agent process's loop: one robot's controller around an injected transport.
 
-Per time step k (DESIGN.md, data flow; paper Algorithm 1 with the communication
+Per time step k (docs/architecture.md, data flow; paper Algorithm 1 with the communication
 of section 5.3)::
 
     z(k)  <- wait (bounded) for the poses of step k of every robot,

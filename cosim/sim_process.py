@@ -1,6 +1,6 @@
 """The simulator process's loop: the plant, poses out, applied inputs in.
 
-Per step k (DESIGN.md, data flow; paper section 4: "the simulator integrates
+Per step k (docs/architecture.md, data flow; paper section 4: "the simulator integrates
 the system dynamics with the applied input using a zero-order hold ... and
 publishes the new poses")::
 

@@ -1,6 +1,6 @@
 """Cyclone DDS configuration, generated in code: never Cyclone's default configuration.
 
-Cyclone's default picks a non-loopback interface and multicasts (DESIGN.md), so
+Cyclone's default picks a non-loopback interface and multicasts (docs/toolchain.md), so
 every participant of this project gets an explicit configuration passed as XML
 to ``Domain(id, xml)``:
 

@@ -35,7 +35,7 @@ import numpy as np
 
 from netem.settings import BernoulliLoss, GilbertElliottLoss, NetworkProfile, SharedMedium
 
-#: measured per-sample overheads on the wire (DESIGN.md)
+#: measured per-sample overheads on the wire (docs/wire.md)
 RTPS_BYTES = 56
 HEARTBEAT_BYTES = 32  # piggy-backed on reliable data
 UDP_BYTES = 8

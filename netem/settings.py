@@ -6,7 +6,7 @@ the link from sender ``s`` to receiver ``r`` has its own delay, loss process and
 (unless the medium is shared) its own bandwidth queue, so a loss hits one receiver.
 
 Sizes are real on-wire sizes: the serialized payload plus the RTPS, UDP and IPv4
-headers (measured, DESIGN.md) plus ``mac_overhead_bytes`` per packet; airtime on a
+headers (measured, docs/wire.md) plus ``mac_overhead_bytes`` per packet; airtime on a
 shared medium adds ``airtime_overhead_us`` per packet (preamble, inter-frame
 spaces, backoff, link-layer acknowledgement).
 """

@@ -33,7 +33,7 @@ def binomial_ok(k: int, n: int, p: float, sigmas: float = 5.0) -> bool:
 
 # -- sizes --------------------------------------------------------------------------------------------
 def test_wire_bytes_adds_the_measured_headers_per_packet():
-    # RTPS 56 + heartbeat 32 + UDP 8 + IPv4 20 = 116 per packet (DESIGN.md)
+    # RTPS 56 + heartbeat 32 + UDP 8 + IPv4 20 = 116 per packet (docs/wire.md)
     assert wire_bytes(364) == 364 + 116
     assert wire_bytes(364, reliable=False) == 364 + 84
     assert wire_bytes(364, mac_overhead_bytes=38) == 364 + 154

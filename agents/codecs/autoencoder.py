@@ -11,7 +11,7 @@ E₀(u) = E(u) - E(0), D₀(c) = D(c + E(0)) - D(E(0)): the all-zero trajectory 
 the all-zero code, representable in every wire dtype, and decodes to exactly
 zero. The correction is part of training (the loss is taken on D₀(E₀(u))), so it
 is the same learned 2H -> code -> 2H autoencoder, with its error vanishing at
-u = 0 instead of leaving a fixed offset there (DESIGN.md: that offset, amplified
+u = 0 instead of leaving a fixed offset there (docs/algorithm.md: that offset, amplified
 on receive, sets the reduced-communication accuracy floor).
 """
 

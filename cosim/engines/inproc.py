@@ -1,6 +1,6 @@
 """The in-process engine: all agents and the plant in one process, lock-step.
 
-Per step k (DESIGN.md, data flow): z(k) to every agent; p̄ iterations in which
+Per step k (docs/architecture.md, data flow): z(k) to every agent; p̄ iterations in which
 every agent proposes, the bus fans the candidates out and every agent's policy
 gathers its inbox; then every agent's applied input; the plant steps by δt.
 The agents are the same :class:`agents.agent.Agent` objects the DDS agent
