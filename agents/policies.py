@@ -1,7 +1,10 @@
 """Communication policies (paper section 5.3): how long an agent waits for its peers.
 
 A policy fills the agent's *inbox* (one candidate per peer) for iteration
-(k, p) from a :class:`CandidateSource`, and counts what it skips.
+(k, p) from what arrives on the candidate topic, and counts what it skips. Its
+:meth:`gather` is a loop (:mod:`netem.io`): it yields ``Receive("candidate", t)``
+and ``Send("candidate", own)`` (a re-send), so the same code waits on DDS and on
+the in-process engine's virtual clock.
 
 - :class:`WaitPolicy` ("waiting"): wait until every peer's (k, p) or a newer one
   is in, re-sending the own message every R ms meanwhile; bounded by ``max_wait_s``.
@@ -23,25 +26,16 @@ order: the ``dds`` engine then reproduces ``inproc`` bit for bit.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Iterable, Protocol, Union
+from typing import Iterable, Union
 
 from agents.settings import ControllerSettings, PolicySettings
 from dmpc.errors import RunError
+from netem.io import Clock, Loop, Receive, Send
 from netem.messages import Candidate
 
 
 class CommunicationTimeout(RunError, TimeoutError):
     """A waiting agent did not hear from every peer within ``policy.max_wait_s``."""
-
-
-class CandidateSource(Protocol):
-    """Where an agent's candidate messages arrive (a DDS reader, the in-memory bus)."""
-
-    def poll_candidates(self, timeout_s: float) -> list[Candidate]:
-        """Samples arrived since the last call; block at most timeout_s if there are none."""
-
-    def now(self) -> float:
-        """Monotonic time in s (wall clock, or the engine's virtual clock)."""
 
 
 @dataclass
@@ -109,23 +103,24 @@ class WaitPolicy(_Gathering):
         self.max_wait_s = settings.max_wait_s
         self.stats = PolicyStats()
 
-    def gather(self, k: int, p: int, peers: list[int], inbox: Inbox, source: CandidateSource,
-               resend: Callable[[], None], started: float) -> None:
+    def gather(self, k: int, p: int, peers: list[int], inbox: Inbox, now: Clock, own: Candidate,
+               started: float) -> Loop:
+        """Fill ``inbox`` for (k, p), re-sending ``own`` every R ms meanwhile."""
         self._prune(k, p)
-        now = source.now()
-        give_up, next_resend = now + self.max_wait_s, now + self.resend_s
+        t = now()
+        give_up, next_resend = t + self.max_wait_s, t + self.resend_s
         while not self._ready(peers, inbox, k, p):
-            if now >= give_up:
+            if t >= give_up:
                 missing = [j for j in peers if not self._ready([j], inbox, k, p)]
                 raise CommunicationTimeout(
                     f"no candidate (k={k}, p={p}) from robots {missing} within {self.max_wait_s} s"
                 )
-            if now >= next_resend:
-                resend()
+            if t >= next_resend:
+                yield Send("candidate", own)
                 self.stats.resends += 1
-                next_resend = now + self.resend_s
-            self._take_in(source.poll_candidates(max(0.0, min(next_resend, give_up) - now)), k, p)
-            now = source.now()
+                next_resend = t + self.resend_s
+            self._take_in((yield Receive("candidate", max(0.0, min(next_resend, give_up) - t))), k, p)
+            t = now()
         self._select(peers, inbox, k, p)
 
 
@@ -139,16 +134,17 @@ class NoWaitPolicy(_Gathering):
         self.deadline_s = settings.deadline_s or controller.dt / controller.iterations
         self.stats = PolicyStats()
 
-    def gather(self, k: int, p: int, peers: list[int], inbox: Inbox, source: CandidateSource,
-               resend: Callable[[], None], started: float) -> None:
+    def gather(self, k: int, p: int, peers: list[int], inbox: Inbox, now: Clock, own: Candidate,
+               started: float) -> Loop:
+        """Fill ``inbox`` for (k, p) with what arrives before ``started`` + the deadline."""
         self._prune(k, p)
         deadline = started + self.deadline_s
         done = self._ready(peers, inbox, k, p)
         while not done:
-            now = source.now()
-            if now >= deadline:
+            t = now()
+            if t >= deadline:
                 break
-            self._take_in(source.poll_candidates(deadline - now), k, p)
+            self._take_in((yield Receive("candidate", deadline - t)), k, p)
             done = self._ready(peers, inbox, k, p)
         if not done:
             self.stats.deadline_misses += 1

@@ -1,51 +1,47 @@
-"""The agent process's loop: one robot's controller around an injected transport.
+"""One robot's control loop over a run: the same code on DDS and on the in-process engine.
 
-Per time step k (docs/architecture.md, data flow; paper Algorithm 1 with the communication
-of section 5.3)::
+Per time step k (docs/architecture.md, data flow; paper Algorithm 1 with the
+communication of section 5.3)::
 
     z(k)  <- wait (bounded) for the poses of step k of every robot,
              re-sending the own input of step k-1 meanwhile (it may have been lost),
              and the own last candidate (a waiting peer may have lost it)
     agent.start_step(k, z)
     for p in 0..p̄-1:
-        publish agent.propose(p)                    # own candidate u_i^[p+1]
+        send agent.propose(p)                       # own candidate u_i^[p+1]
         policy.gather(k, p, ...)                    # wait / no-wait, counts what it skips
         agent.receive(p, inbox)                     # newest message per peer
-    publish agent.finish_step()                     # applied input u_i(k|k)
+    send agent.finish_step()                        # applied input u_i(k|k)
 
-The transport is anything with the :class:`AgentLink` methods (the DDS
-transport of :mod:`netem.dds`, or a test double); it raises whatever it raises
-when the run is stopped, and this loop lets that through with its statistics
-intact in :attr:`AgentLoop.stats`. Under ``realtime`` pacing an agent that fell
-behind jumps to the newest step whose poses are all in (counted).
+after the last step, until STOP: keep re-sending the last input (the simulator
+waits for it and it may have been lost).
+
+:meth:`AgentLoop.run` is a loop in the sense of :mod:`netem.io`: it yields
+``Send``/``Receive`` on the topics ``candidate``, ``pose``, ``input`` and
+``control`` and never touches a transport, so DDS (:func:`netem.dds.drive`) and
+the virtual-time bus (:class:`netem.bus.VirtualBus`) run exactly this code.
+Whatever the driver throws in (a stopped run) passes through with the
+statistics intact in :attr:`AgentLoop.stats`. Under ``realtime`` pacing an agent
+that fell behind jumps to the newest step whose poses are all in (counted).
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Optional, Protocol
+from typing import Optional
 
 import numpy as np
 
 from agents.agent import Agent
-from agents.policies import CandidateSource, Inbox, Policy
+from agents.policies import Inbox, Policy
 from dmpc.errors import RunError
-from netem.messages import Candidate, Input, Pose
+from netem.io import Clock, Loop, Receive, Send
+from netem.messages import Candidate, CommandKind, Input, Pose
 
 
 class PoseTimeout(RunError, TimeoutError):
     """The poses of the next step did not arrive within the bound."""
-
-
-class AgentLink(CandidateSource, Protocol):
-    """What the agent loop needs from a transport."""
-
-    def publish_candidate(self, msg: Candidate) -> None: ...
-
-    def publish_input(self, msg: Input) -> None: ...
-
-    def poll_poses(self, timeout_s: float) -> list[Pose]: ...
 
 
 @dataclass
@@ -57,70 +53,73 @@ class LoopStats:
     input_resends: int = 0
     candidate_resends: int = 0  # the last candidate of a step, re-sent while waiting for poses
     pose_wait_s: float = 0.0  # time spent waiting for poses (includes the others' computation)
-    wall_time_s: float = 0.0
+    wall_time_s: float = 0.0  # the host's time the loop took (not the driver's clock)
     round_s: list[float] = field(default_factory=list)  # per iteration: publish -> inbox complete/deadline
 
 
 class AgentLoop:
-    """Runs ``agent`` with ``policy`` over ``link`` for a run of ``steps`` steps."""
+    """Runs ``agent`` with ``policy`` for a run of ``steps`` steps, on the driver's clock ``now``."""
 
-    def __init__(self, agent: Agent, policy: Policy, link: AgentLink, *, steps: int, iterations: int,
+    def __init__(self, agent: Agent, policy: Policy, now: Clock, *, steps: int, iterations: int,
                  first_pose_timeout_s: float, pose_timeout_s: float, resend_s: Optional[float],
-                 resend_input: bool = True, resend_candidate: bool = False):
+                 resend_input: bool = True, resend_candidate: bool = False, linger_s: float = 0.0):
         """While waiting for poses, every ``resend_s`` (backing off to 4x; None: never, the
         network loses nothing) re-send the own input (``resend_input``: the simulator may have
         lost it) and the own last candidate (``resend_candidate``: a peer still waiting for it
-        would otherwise wait forever)."""
-        self.agent, self.policy, self.link = agent, policy, link
+        would otherwise wait forever). After the last step wait up to ``linger_s`` for STOP."""
+        self.agent, self.policy, self.now = agent, policy, now
         self.steps, self.iterations = steps, iterations
         self.first_pose_timeout_s, self.pose_timeout_s = first_pose_timeout_s, pose_timeout_s
         self.resend_s = resend_s
         self.resend_input, self.resend_candidate = resend_input, resend_candidate
-        self._last_candidate: Optional[Candidate] = None
+        self.linger_s = linger_s
         self.peers = [j for j in range(agent.n) if j != agent.i]
         self.inbox: Inbox = {}
         self.stats = LoopStats()
         self._poses: dict[int, dict[int, Pose]] = {}  # step -> robot -> pose
         self._last_input: Optional[Input] = None
+        self._last_candidate: Optional[Candidate] = None
+        self.stopped: Optional[str] = None  # the STOP reason, once seen
 
-    def run(self) -> None:
+    def run(self) -> Loop:
+        """Every step of the run, then linger until STOP (bounded)."""
         t0 = time.perf_counter()
         try:
             k = 0
             while k < self.steps:
-                k, z = self._wait_poses(k)
-                self._step(k, z)
+                k, z = yield from self._wait_poses(k)
+                yield from self._step(k, z)
                 k += 1
+            yield from self._linger()
         finally:
             self.stats.wall_time_s = time.perf_counter() - t0
 
-    def _step(self, k: int, z: np.ndarray) -> None:
-        a, link, pol = self.agent, self.link, self.policy
+    def _step(self, k: int, z: np.ndarray) -> Loop:
+        a, pol, now = self.agent, self.policy, self.now
         a.start_step(k, z)
         for p in range(self.iterations):
-            started = link.now()
+            started = now()
             msg = a.propose(p)
-            link.publish_candidate(msg)
-            pol.gather(k, p, self.peers, self.inbox, link,
-                       resend=lambda msg=msg: link.publish_candidate(msg), started=started)
-            self.stats.round_s.append(link.now() - started)
+            yield Send("candidate", msg)
+            yield from pol.gather(k, p, self.peers, self.inbox, now, msg, started)
+            self.stats.round_s.append(now() - started)
             a.receive(p, self.inbox)
         self._last_candidate = msg
         inp = a.finish_step()
-        link.publish_input(inp)
+        yield Send("input", inp)
         self._last_input = inp
         self.stats.steps += 1
 
-    def _wait_poses(self, k: int) -> tuple[int, np.ndarray]:
+    def _wait_poses(self, k: int) -> Loop:
         """The newest step ≥ k whose poses of every robot are in, and z of that step."""
-        link, n = self.link, self.agent.n
-        t0 = link.now()
+        n, now = self.agent.n, self.now
+        t0 = now()
         bound = self.first_pose_timeout_s if self.stats.steps == 0 else self.pose_timeout_s
         resend = self.resend_s
         next_resend = t0 + resend if resend else float("inf")
         wait = 0.0
         while True:
-            for pose in link.poll_poses(wait):
+            for pose in (yield Receive("pose", wait)):
                 if pose.k >= k and 0 <= pose.robot < n:
                     self._poses.setdefault(pose.k, {})[pose.robot] = pose
             full = [kk for kk, got in self._poses.items() if len(got) == n]
@@ -129,43 +128,41 @@ class AgentLoop:
                 got = self._poses[kk]
                 self._poses = {s: v for s, v in self._poses.items() if s > kk}
                 self.stats.skipped_steps += kk - k
-                self.stats.pose_wait_s += link.now() - t0
-                z = np.array([[got[r].x, got[r].y, got[r].theta] for r in range(n)], dtype=float)
-                return kk, z
-            now = link.now()
-            if now - t0 >= bound:
+                self.stats.pose_wait_s += now() - t0
+                return kk, np.array([[got[r].x, got[r].y, got[r].theta] for r in range(n)], dtype=float)
+            t = now()
+            if t - t0 >= bound:
                 have = {s: sorted(v) for s, v in self._poses.items()}
                 raise PoseTimeout(f"agent {self.agent.i}: no complete poses of step {k} within {bound:g} s "
                                   f"(robots heard per step: {have or 'none'})")
-            if now >= next_resend and self._last_input is not None:
-                self._resend_last()
+            if t >= next_resend:  # (before the first step there is nothing to re-send yet)
+                if self._last_input is not None:
+                    yield from self._resend_last()
                 resend = min(2 * resend, 4 * self.resend_s)  # back off: the others may just be busy
-                next_resend = now + resend
-            wait = max(0.0, min(t0 + bound, next_resend) - now)
+                next_resend = t + resend
+            wait = max(0.0, min(t0 + bound, next_resend) - t)
 
-    def _resend_last(self) -> None:
+    def _resend_last(self) -> Loop:
         """Re-send what someone may still be waiting for: the own last input and candidate."""
         if self.resend_input:
-            self.link.publish_input(self._last_input)
+            yield Send("input", self._last_input)
             self.stats.input_resends += 1
         if self.resend_candidate and self._last_candidate is not None:
-            self.link.publish_candidate(self._last_candidate)
+            yield Send("candidate", self._last_candidate)
             self.stats.candidate_resends += 1
 
-    def linger(self, wait_stop: Callable[[float], Optional[object]], bound_s: float) -> Optional[object]:
-        """After the last step, until ``wait_stop(timeout)`` returns the STOP (bounded).
-
-        The last input may have been lost on the way to the simulator, which waits
-        for it: keep re-sending it (and the last candidate) meanwhile, as while
-        waiting for poses.
-        """
-        end = self.link.now() + bound_s
+    def _linger(self) -> Loop:
+        """After the last step, until STOP (at most ``linger_s``): the last input may have been lost
+        on the way to the simulator, which waits for it, so keep re-sending it meanwhile."""
+        now = self.now
+        end = now() + self.linger_s
         while True:
-            left = end - self.link.now()
+            left = end - now()
             if left <= 0.0:
-                return None
-            stop = wait_stop(min(left, self.resend_s) if self.resend_s else left)
-            if stop is not None:
-                return stop
+                return
+            for cmd in (yield Receive("control", min(left, self.resend_s) if self.resend_s else left)):
+                if cmd.kind == CommandKind.STOP:
+                    self.stopped = cmd.reason
+                    return
             if self.resend_s and self._last_input is not None:
-                self._resend_last()
+                yield from self._resend_last()

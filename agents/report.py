@@ -56,7 +56,6 @@ class ProcessFields(TypedDict, total=False):
     cpu_s: float
     payload_bytes: int  # bytes of one code on the wire
     published: dict  # topic -> samples written (re-sends included)
-    netem: dict  # the emulated links into this process (netem.links.NodeEmulator.stats)
     host: str
     pid: int
 

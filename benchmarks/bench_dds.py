@@ -10,12 +10,9 @@
 3. Candidate round: per agent and iteration, publish -> every peer's candidate in
    (from the agents' own statistics in the runs above); and a two-process
    ping-pong round trip through the transport beside raw cyclonedds (baseline).
-4. Netem pass-through overhead in situ: in the ping-pong, blocks of round trips
-   with and without the emulation on one side alternate (same load on the shared
-   cores); the median difference of paired blocks is what the layer adds to one
-   received message -- noisy here, so the bar is judged on the same layer timed
-   without DDS (``bench_netem.py``), printed beside it. Bar: ≤ 10 µs per message. (``bench_netem.py`` isolates the same
-   cost without DDS.)
+4. The medium relay: the same ping-pong with both directions through a relay
+   process (what every sample of an emulated network goes through), beside the
+   direct transport: the relay hop's cost per round trip.
 
     .venv/bin/python benchmarks/bench_dds.py [--duration 50] [--rounds 2000]
 """
@@ -38,8 +35,7 @@ from cosim.resources import shipped
 from cosim.tasks import random_task
 from netem.ddsconfig import DomainLease
 
-RTF_BAR, READY_BAR_S, PASS_BAR_US = 20.0, 5.0, 10.0
-BLOCK = 20  # ping-pong round trips per block (emulation on / off alternately)
+RTF_BAR, READY_BAR_S = 20.0, 5.0
 
 
 def scenario(n: int, duration: float, engine: str):
@@ -77,15 +73,29 @@ ECHO = textwrap.dedent("""
                     w.write(Candidate(sender=1, k=m.k, p=0, codec=m.codec, model=m.model, code=m.code)); done += 1
         time.sleep(0.5)
     else:
-        from netem.dds import AgentTransport, Roster
+        from netem.dds import AgentTransport
+        from netem.topology import Roster
         from netem.messages import Candidate
         from netem.settings import NetworkProfile
         tr = AgentTransport(1, Roster(2, 0), profile=NetworkProfile(), domain_id=domain, run_id="pp")
         done = 0
         while done < rounds:
-            for m in tr.poll_candidates(5.0):
-                tr.publish_candidate(Candidate(sender=1, k=m.k, p=0, codec=m.codec, model=m.model, code=m.code)); done += 1
+            for m in tr.receive("candidate", 5.0):
+                tr.send("candidate", Candidate(sender=1, k=m.k, p=0, codec=m.codec, model=m.model, code=m.code)); done += 1
         tr.flush(2.0); tr.sleep(0.5); tr.close()
+""")
+
+
+RELAY = textwrap.dedent("""
+    import sys
+    from netem.relay import MediumRelay
+    from netem.settings import NetworkProfile
+    from netem.topology import Roster
+    relay = MediumRelay(Roster(2, 0), NetworkProfile(name="zero"), 0, 0.25, domain_id=int(sys.argv[1]), run_id="pp")
+    try:
+        relay.serve(600.0)
+    finally:
+        relay.close()
 """)
 
 
@@ -93,6 +103,7 @@ def ping_pong(mode: str, domain: int, rounds: int) -> np.ndarray:
     """Round-trip times (s) of ``rounds`` candidates to an echo process and back."""
 
     echo = subprocess.Popen([sys.executable, "-c", ECHO, mode, str(domain), str(rounds + 100)])
+    relay = subprocess.Popen([sys.executable, "-c", RELAY, str(domain)]) if mode == "relayed" else None
     code = bytes(320)
     rtt = []
     try:
@@ -125,7 +136,8 @@ def ping_pong(mode: str, domain: int, rounds: int) -> np.ndarray:
                 rtt.append(time.perf_counter() - t)
             del w, r, ws, dp, dom
         else:
-            from netem.dds import AgentTransport, Roster
+            from netem.dds import AgentTransport
+        from netem.topology import Roster
             from netem.messages import Candidate
             from netem.settings import NetworkProfile
 
@@ -139,14 +151,17 @@ def ping_pong(mode: str, domain: int, rounds: int) -> np.ndarray:
                 # see the same load of the shared cores; odd blocks are the emulated ones
                 tr._cand.em = emulator if (k // BLOCK) % 2 else None
                 t = time.perf_counter()
-                tr.publish_candidate(Candidate(sender=0, k=k, p=0, codec=1, model=0, code=code))
+                tr.send("candidate", Candidate(sender=0, k=k, p=0, codec=1, model=0, code=code))
                 got = False
                 while not got:
-                    got = any(m.k == k for m in tr.poll_candidates(5.0))
+                    got = any(m.k == k for m in tr.receive("candidate", 5.0))
                 rtt.append(time.perf_counter() - t)
             tr.close()
     finally:
         echo.wait(30)
+        if relay is not None:
+            relay.terminate()
+            relay.wait(30)
     return np.array(rtt[100:])  # the first 100 warm up
 
 
@@ -192,37 +207,16 @@ def main() -> int:
 
     print(f"\n3-4. two-process ping-pong, {args.rounds} round trips of one candidate (40 float64)")
     res = {}
-    for mode in ("raw", "transport"):
+    for mode in ("raw", "transport", "relayed"):
         with DomainLease() as lease:
             res[mode] = ping_pong(mode, lease.domain_id, args.rounds)
-    raw, both = res["raw"], res["transport"]
-    block = (np.arange(len(both)) + 100) // BLOCK
-    plain = np.concatenate([both[block == b] for b in np.unique(block) if b % 2 == 0])
-    emulated = np.concatenate([both[block == b] for b in np.unique(block) if b % 2 == 1])
-    for label, rtt in (("raw cyclonedds (generic CDR)", raw), ("our transport, one side emulated", plain),
-                       ("our transport, both sides emulated", emulated)):
-        print(f"  {label:36s} round trip median {np.median(rtt) * 1e6:7.1f} µs, "
+    for mode, label in (("raw", "raw cyclonedds (generic CDR) [baseline]"), ("transport", "our transport, direct"),
+                        ("relayed", "our transport through the medium relay")):
+        rtt = res[mode]
+        print(f"  {label:42s} round trip median {np.median(rtt) * 1e6:7.1f} µs, "
               f"p95 {np.percentile(rtt, 95) * 1e6:7.1f} µs")
-    # paired neighbouring blocks (plain, emulated): robust to the slow drift of the machine's load
-    pairs = [np.median(both[block == b + 1]) - np.median(both[block == b]) for b in np.unique(block)
-             if b % 2 == 0 and np.any(block == b + 1)]
-    in_situ = float(np.median(pairs)) * 1e6
-    spread = float(np.percentile(pairs, 75) - np.percentile(pairs, 25)) * 1e6
-    sys.path.insert(0, str(Path(__file__).parent))
-    from bench_netem import measure
-
-    diffs = []
-    for _ in range(3):  # the median of three interleaved measurements: the cores are shared
-        base, through = measure(20000)
-        diffs.append(through["ideal"] - base)
-    isolated = float(np.median(diffs))
-    ok &= isolated <= PASS_BAR_US
-    print(f"  in situ: one emulated receive adds {in_situ:+.1f} µs per round trip "
-          f"(median of {len(pairs)} paired blocks, IQR {spread:.1f} µs: the shared cores' noise)")
-    print(f"  isolated (bench_netem, no DDS): ideal pass-through {isolated:.2f} µs/message over its baseline")
-    print(f"  bar: netem pass-through overhead ≤ {PASS_BAR_US:g} µs/message: {isolated:.2f} µs "
-          f"{verdict(isolated <= PASS_BAR_US)} (judged on the isolated figure; in situ agrees within its noise: "
-          f"{verdict(in_situ <= PASS_BAR_US)})")
+    hop = (np.median(res["relayed"]) - np.median(res["transport"])) * 1e6 / 2
+    print(f"  the relay hop adds {hop:.1f} µs per message (median, half a round trip)")
 
     if rows:
         import matplotlib

@@ -1,12 +1,12 @@
-"""Cost per message of the netem layer on the receiving side, beside its baseline.
+"""Cost per message of the network model (netem.network.Network), beside its baseline.
 
-Per message the DDS transport does: take the raw sample, decode it, pass it
-through the receiving node's emulated link (``NodeEmulator.receive``), hold it in
-the delivery queue, pop it when due. The baseline (same run, same messages) is
-the same path without the emulator (decode + queue push/pop): the difference is
-what the emulation adds. Profiles: ideal (pure pass-through), lab_wifi (shared
-medium, jitter, loss), congested_wifi (Gilbert-Elliott, shared medium).
-Bar (issue 4): pass-through overhead ≤ 10 µs per message.
+Per sample both engines do: offer it to the run's Network at its send time (one
+call, every receiver decided), then take the deliveries out in time order. The
+baseline (same run, same samples) is what any transport does anyway: a heap
+push and pop per receiver. The difference is what the model adds. Profiles:
+ideal (nothing emulated but the bookkeeping), lab_wifi (shared medium, jitter,
+loss), congested_wifi (Gilbert-Elliott loss, shared medium), and lab_wifi with an
+outage window and per-link overrides. Four agents: each candidate has three receivers.
 
     .venv/bin/python benchmarks/bench_netem.py [--messages 20000]
 """
@@ -14,23 +14,18 @@ Bar (issue 4): pass-through overhead ≤ 10 µs per message.
 from __future__ import annotations
 
 import argparse
+import heapq
 import time
 
 import numpy as np
 
 from cosim.config import network_mapping
-from netem.delivery import DeliveryQueue
-from netem.links import NodeEmulator
 from netem.messages import Candidate
+from netem.network import Network
 from netem.settings import NetworkProfile
-from netem.wire import decode, encode
+from netem.topology import Roster
 
-BAR_US = 10.0
-
-
-def load_profile(name: str) -> NetworkProfile:
-
-    return NetworkProfile.model_validate(network_mapping(name))
+BAR_US = 5.0  # the model's cost per message (issue 9)
 
 
 def per_message_us(fn, n: int, repeats: int = 5) -> float:
@@ -43,39 +38,41 @@ def per_message_us(fn, n: int, repeats: int = 5) -> float:
     return best * 1e6
 
 
+def profiles() -> dict[str, NetworkProfile]:
+    out = {name: NetworkProfile.model_validate(network_mapping(name)) for name in ("ideal", "lab_wifi", "congested_wifi")}
+    out["lab_wifi + events"] = out["lab_wifi"].model_copy(update={
+        "links": NetworkProfile.model_validate({"links": [{"robot": 1, "delay_ms": 5.0}]}).links,
+        "events": NetworkProfile.model_validate({"events": [{"start_s": 10, "end_s": 20, "robot": 2, "outage": True}]}).events,
+    })
+    return out
+
+
 def measure(n: int) -> tuple[float, dict[str, float]]:
-    """(baseline µs/message, {profile: µs/message through the emulation})."""
-    topo = lambda topic, src: [f"agent{i}" for i in range(4) if f"agent{i}" != src]  # noqa: E731
-    data = [encode(Candidate(sender=j % 3 + 1, k=j // 9, p=j % 3, codec=1, model=0, code=bytes(320)))
-            for j in range(n)]
-    senders = [f"agent{j % 3 + 1}" for j in range(n)]
+    """(baseline µs/message, {profile: µs/message through the model})."""
+    roster = Roster(4, 0)
+    msgs = [Candidate(sender=j % 4, k=j // 12, p=j % 3, codec=1, model=0, code=bytes(320)) for j in range(n)]
+    sizes = 352
 
     def baseline(m: int) -> None:
-        q = DeliveryQueue()
-        t = 0.0
-        for i in range(m):
-            msg = decode(Candidate, data[i])
-            t += 1e-4
-            q.push(t, t, msg)
-            q.pop_due(t)
+        heap: list = []
+        for j in range(m):
+            t = j * 1e-3
+            for r in range(3):
+                heapq.heappush(heap, (t, j * 3 + r, msgs[j]))
+            while heap and heap[0][0] <= t:
+                heapq.heappop(heap)
 
-    def through(profile: NetworkProfile):
-        def run(m: int) -> None:
-            em = NodeEmulator(profile, 0, "agent0", topology=topo)
-            q = DeliveryQueue()
-            t = 0.0
-            for i in range(m):
-                msg = decode(Candidate, data[i])
-                t += 1e-4
-                td = em.receive("candidate", senders[i], t, 364)
-                if td is not None:
-                    q.push(td if td > t else t, t, msg)
-                q.pop_due(t)
-        return run
-
-    base = per_message_us(baseline, n)
-    return base, {name: per_message_us(through(load_profile(name)), n)
-                  for name in ("ideal", "lab_wifi", "congested_wifi")}
+    out = {}
+    for name, prof in profiles().items():
+        def through(m: int, prof=prof) -> None:
+            net = Network(prof, 0, roster, dt=0.25)
+            for j in range(m):
+                t = j * 1e-3
+                net.send(t, "candidate", f"agent{j % 4}", msgs[j], sizes)
+                while net.run_until(t):
+                    pass
+        out[name] = per_message_us(through, n)
+    return per_message_us(baseline, n), out
 
 
 def main() -> int:
@@ -83,17 +80,13 @@ def main() -> int:
     ap.add_argument("--messages", type=int, default=20000)
     args = ap.parse_args()
     base, through = measure(args.messages)
-    print(f"netem layer, receiving side, {args.messages} candidates per pass (best of 5)")
-    print(f"  baseline: decode + delivery queue, no emulation: {base:6.2f} µs/message")
+    print(f"{args.messages} candidates from 4 agents (3 receivers each), 1 ms apart; best of 5 passes")
+    print(f"  {'baseline: heap push/pop per receiver':44s} {base:7.2f} µs/message")
     ok = True
     for name, us in through.items():
-        extra = us - base
-        line = f"  {name:15s} {us:6.2f} µs/message  (+{extra:5.2f} µs over baseline)"
-        if name == "ideal":
-            passed = extra <= BAR_US
-            ok &= passed
-            line += f"  bar ≤ {BAR_US:g} µs pass-through: {'PASS' if passed else 'FAIL'}"
-        print(line)
+        print(f"  {'network model, ' + name:44s} {us:7.2f} µs/message   (+{us - base:.2f} over the baseline)")
+        ok &= us - base <= BAR_US
+    print(f"bar: the model adds ≤ {BAR_US:g} µs per message: {'PASS' if ok else 'FAIL'}")
     return 0 if ok else 1
 
 

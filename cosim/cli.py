@@ -23,6 +23,7 @@ COMMANDS = (
     "cosim.commands.sim",
     "cosim.commands.agent",
     "cosim.commands.record",
+    "cosim.commands.medium",
     "cosim.commands.train",
     "cosim.commands.experiment",
 )

@@ -37,6 +37,7 @@ from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, Validatio
 from agents.settings import CodecSettings, ControllerSettings, FormationSettings, PolicySettings, Pose
 from cosim.plants.settings import DEFAULT_FMU, ExactPlantSettings, FmuPlantSettings, plant_kind
 from cosim.resources import is_name, shipped
+from cosim.sim_process import Pacing
 from dmpc.errors import ConfigError
 from netem.settings import NetworkProfile
 
@@ -64,7 +65,9 @@ class Scenario(BaseModel):
     seed: int = Field(0, description="seed of every random draw of the run")
     duration_s: float = Field(gt=0.0, description="simulated time T in s")
     engine: Literal["inproc", "dds"] = "inproc"
-    pacing: Literal["lockstep", "realtime"] = "lockstep"
+    pacing: Pacing = Field("lockstep", description="lockstep: a step as soon as every input is in; realtime: "
+                                                   "one step per δt, late inputs held; realtime-wait: at least "
+                                                   "δt per step and never before every input (the paper's)")
     robots: list[Pose] = Field(min_length=2, max_length=MAX_ROBOTS, description="initial pose of each robot")
     formation: FormationSettings
     controller: ControllerSettings = ControllerSettings()

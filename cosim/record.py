@@ -37,6 +37,7 @@ class RunRecord:
     agents: list[AgentReport] = field(default_factory=list)
     payload_bytes_per_message: int = 0
     emulated_runtime_s: Optional[float] = None  # inproc: virtual time the run took
+    network: Optional[dict[str, Any]] = None  # the emulated network's counts (netem.network.Network.stats)
     dds: Optional[dict[str, Any]] = None  # dds engine: how the processes ran
     recorder: Optional[dict[str, Any]] = None  # dds engine: the recorder's capture check
     files: dict[str, Path] = field(default_factory=dict)  # run-directory name -> file/dir to move in

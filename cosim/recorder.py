@@ -165,6 +165,11 @@ def assemble_record(s, reports: dict[tuple[str, int], dict], error: Optional[str
             errors.append(f"agent {i}: {rep['error']}")
         rec.payload_bytes_per_message = rep.get("payload_bytes", rec.payload_bytes_per_message)
     rec.agents = agents
+    medium = reports.get(("medium", 0))
+    if medium is not None:
+        rec.network = medium.get("network")
+        if medium.get("error"):
+            errors.append(f"medium relay: {medium['error']}")
     if errors:
         rec.error = "; ".join(dict.fromkeys(errors))
     return rec

@@ -12,34 +12,34 @@ publishes the new poses")::
     z(k+1) = plant.step(k, u(k))
 
 While it waits, the simulator re-sends the poses (with exponential back-off) if
-the emulated network may lose them. The transport is injected (:class:`SimLink`);
-whatever it raises when the run is stopped passes through, with the result so
-far kept in :attr:`Simulator.result`.
+the emulated network may lose them. :meth:`Simulator.run` is a loop in the sense
+of :mod:`netem.io` (it yields ``Send("pose", ...)`` and ``Receive("input", ...)``),
+so the DDS simulator process and the in-process engine run this same code;
+whatever the driver throws in when the run is stopped passes through, with the
+result so far kept in :attr:`Simulator.result`.
 """
 
 from __future__ import annotations
 
 import time
 from dataclasses import dataclass, field
-from typing import Callable, Literal, Optional, Protocol
+from typing import Callable, Literal, Optional
 
 import numpy as np
 
 from cosim.plants import Plant
 from dmpc.errors import RunError
+from netem.io import Clock, Loop, Receive, Send
 from netem.messages import Input, Pose
+
+#: lockstep: a step as soon as every input is in (as fast as the agents go);
+#: realtime: one step per δt on the clock, a late robot keeps its previous input;
+#: realtime-wait: at least δt per step and never before every input is in (the paper's simulator)
+Pacing = Literal["lockstep", "realtime", "realtime-wait"]
 
 
 class InputTimeout(RunError, TimeoutError):
     """Lockstep: not every robot's input of step k arrived within the bound."""
-
-
-class SimLink(Protocol):
-    def publish_pose(self, msg: Pose) -> None: ...
-
-    def poll_inputs(self, timeout_s: float) -> list[Input]: ...
-
-    def now(self) -> float: ...
 
 
 @dataclass
@@ -55,6 +55,7 @@ class SimResult:
     input_misses: int = 0  # realtime: (step, robot) pairs that held the previous input
     late_inputs: int = 0  # inputs of an earlier step that arrived after it was simulated
     pose_resends: int = 0
+    end_time: float = 0.0  # the driver's clock when the last step was done (the run's runtime on inproc)
     step_wall_s: list[float] = field(default_factory=list)
 
     @classmethod
@@ -79,33 +80,35 @@ class SimResult:
 
 
 class Simulator:
-    """Steps ``plant`` with the inputs arriving over ``link`` (one δt per step)."""
+    """Steps ``plant`` with the inputs that arrive (one δt per step), on the driver's clock ``now``."""
 
-    def __init__(self, plant: Plant, link: SimLink, *, n: int, steps: int, dt: float,
-                 pacing: Literal["lockstep", "realtime"], input_timeout_s: float,
+    def __init__(self, plant: Plant, now: Clock, *, n: int, steps: int, dt: float,
+                 pacing: Pacing, input_timeout_s: float,
                  pose_resend_s: Optional[float] = None, on_step: Optional[Callable[[int], None]] = None):
-        self.plant, self.link = plant, link
+        self.plant, self.now = plant, now
         self.n, self.steps, self.dt, self.pacing = n, steps, dt, pacing
         self.input_timeout_s, self.pose_resend_s = input_timeout_s, pose_resend_s
         self.on_step = on_step
         self.result = SimResult.empty(steps, n)
 
-    def _publish(self, k: int, z: np.ndarray) -> None:
+    def _publish(self, k: int, z: np.ndarray) -> Loop:
         for i in range(self.n):
-            self.link.publish_pose(Pose(robot=i, k=k, x=float(z[i, 0]), y=float(z[i, 1]), theta=float(z[i, 2])))
+            yield Send("pose", Pose(robot=i, k=k, x=float(z[i, 0]), y=float(z[i, 1]), theta=float(z[i, 2])))
 
-    def run(self) -> None:
-        res, link, n = self.result, self.link, self.n
+    def run(self) -> Loop:
+        res, now, n = self.result, self.now, self.n
         t_wall = time.perf_counter()
         try:
             z = self.plant.reset()
             res.poses[0] = z
             hold = np.zeros((n, 2))
-            t0 = link.now()
+            t0 = now()
             for k in range(self.steps):
-                t_step = link.now()
-                self._publish(k, z)
-                got = self._collect(k, t0)
+                t_step = now()
+                yield from self._publish(k, z)
+                got = yield from self._collect(k, t0)
+                if self.pacing == "realtime-wait":
+                    yield from self._hold(k, t_step + self.dt)
                 u = hold.copy()
                 for i in range(n):
                     m = got.get(i)
@@ -119,34 +122,43 @@ class Simulator:
                 z = self.plant.step(k, u)
                 res.poses[k + 1] = z
                 res.steps_done = k + 1
-                res.step_wall_s.append(link.now() - t_step)
+                res.step_wall_s.append(now() - t_step)
+                res.end_time = now()
                 if self.on_step:
                     self.on_step(k + 1)
-            self._publish(self.steps, z)  # z(K), for the recorder and outside observers
+            yield from self._publish(self.steps, z)  # z(K), for the recorder and outside observers
         finally:
             res.wall_time_s = time.perf_counter() - t_wall
 
-    def _collect(self, k: int, t0: float) -> dict[int, Input]:
-        link, n, res = self.link, self.n, self.result
-        now = link.now()
+    def _hold(self, k: int, until: float) -> Loop:
+        """Let the clock reach ``until`` (the step's δt), discarding inputs of step k and before."""
+        while (t := self.now()) < until:
+            for m in (yield Receive("input", until - t)):
+                if m.k < k:
+                    self.result.late_inputs += 1
+
+    def _collect(self, k: int, t0: float) -> Loop:
+        """The inputs of step k (robot -> Input), as the pacing decides."""
+        n, res = self.n, self.result
+        t = self.now()
         realtime = self.pacing == "realtime"
-        deadline = t0 + (k + 1) * self.dt if realtime else now + self.input_timeout_s
+        deadline = t0 + (k + 1) * self.dt if realtime else t + self.input_timeout_s
         resend = self.pose_resend_s
-        next_resend = now + resend if resend else float("inf")
+        next_resend = t + resend if resend else float("inf")
         got: dict[int, Input] = {}
         while True:
-            wait = max(0.0, min(deadline, next_resend) - now)
+            wait = max(0.0, min(deadline, next_resend) - t)
             if len(got) == n:
                 if not realtime:
                     return got
-                next_resend, wait = float("inf"), max(0.0, deadline - now)  # hold the tick
-            for m in link.poll_inputs(wait):
+                next_resend, wait = float("inf"), max(0.0, deadline - t)  # hold the tick
+            for m in (yield Receive("input", wait)):
                 if m.k == k and 0 <= m.robot < n:
                     got.setdefault(m.robot, m)
                 elif m.k < k:
                     res.late_inputs += 1
-            now = link.now()
-            if now >= deadline:
+            t = self.now()
+            if t >= deadline:
                 if realtime:
                     return got
                 if len(got) < n:
@@ -154,8 +166,8 @@ class Simulator:
                     raise InputTimeout(f"simulator: no input of step {k} from robots {missing} "
                                        f"within {self.input_timeout_s:g} s")
                 return got
-            if now >= next_resend:
-                self._publish(k, res.poses[k])
+            if t >= next_resend:
+                yield from self._publish(k, res.poses[k])
                 res.pose_resends += 1
                 resend = min(2 * resend, 4 * self.pose_resend_s)  # back off, to at most 4 R
-                next_resend = now + resend
+                next_resend = t + resend

@@ -46,6 +46,7 @@ class RunSummary(TypedDict):
     codec: str  # codec name
     agents: list[AgentReport]
     emulated_runtime_s: Optional[float]  # inproc: the virtual time the run took (> T when waiting overran δt)
+    network: Optional[dict[str, Any]]  # the emulated network: per node and topic, packets, losses, latency
     dds: Optional[dict[str, Any]]  # dds engine: domain, run id, pacing, start-up time, exit codes, simulator counts
     recorder: Optional[dict[str, Any]]  # dds engine: what the recorder captured against what was published
 
@@ -80,6 +81,7 @@ def summarise(rec: "RunRecord") -> RunSummary:
         codec=s.codec.name,
         agents=list(rec.agents),
         emulated_runtime_s=rec.emulated_runtime_s,
+        network=rec.network,
         dds=rec.dds,
         recorder=rec.recorder,
     )

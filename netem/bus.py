@@ -1,145 +1,172 @@
-"""The in-memory bus of the ``inproc`` engine: DDS semantics without the network.
+"""The in-process engine's transport: every loop of a run on one virtual clock, through one network.
 
-Every candidate published by one endpoint reaches every other endpoint's queue,
-in publication order, as a keyed DDS topic with enough history would deliver it
-on loopback. Each endpoint has its own virtual clock, advanced only by waiting
-in :meth:`BusEndpoint.poll_candidates`, so a waiting policy that would block
-forever times out in virtual time instead of hanging the process.
+A :class:`VirtualBus` runs the process loops (generators yielding
+:class:`netem.io.Send` / :class:`netem.io.Receive`: the agents' loops and the
+simulator's) as a discrete-event simulation. It keeps only the virtual clock,
+each node's received samples, and when each waiting loop wakes up; the network
+is the same :class:`netem.network.Network` the DDS engine's medium relay runs.
+Computing takes no virtual time; waiting does. Exactly one loop runs at a time,
+in an order fixed by event times and a sequence number, so a run is
+reproducible and the answer does not depend on the host's load.
 
-With a network profile (``InMemoryBus(network=profile, seed=s)``) every
-candidate goes through the same link models as on DDS (:mod:`netem.links`), on
-the virtual clocks: sent at the sender's clock, held until its delivery time,
-lost or queued per link; with a shared medium, one medium for all endpoints.
-Without one (the default) nothing changes: delivery is immediate and lossless.
-
-Re-sending (``repeat_s``): the engine steps the agents phase by phase, so a
-peer cannot re-send while another agent waits. Instead the bus repeats a
-candidate that a link dropped every ``repeat_s`` of virtual time, on that link,
-until it gets through or ``max_repeats`` is used up: what the DDS agents do by
-re-sending while anyone may wait for them (the ``wait`` policy). The repeats are
-counted as the sender's re-sends.
+Without a network (an ideal profile) a sample arrives at its receivers at the
+instant it is sent, in publication order: what DDS on loopback delivers.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import heapq
+import itertools
 from collections import deque
-from typing import Optional
+from typing import Any, Callable, Optional
 
-from netem.delivery import DeliveryQueue
-from netem.links import Medium, NodeEmulator, wire_bytes
-from netem.messages import Candidate
-from netem.settings import NetworkProfile
+from dmpc.errors import RunError
+from netem.io import Loop, Send
+from netem.network import Network
+from netem.topology import Roster
 from netem.wire import payload_size
 
+#: tap(topic, sender node, message): sees every sample as it is sent (training data, tests)
+Tap = Callable[[str, str, Any], None]
 
-def _name(owner: int) -> str:
-    return f"agent{owner}"
+
+#: a loop that polls this often in a row, at one instant, without waiting, would never let time pass
+MAX_IDLE_POLLS = 100_000
 
 
-class InMemoryBus:
-    """Fan-out of candidate samples between the endpoints of one process."""
+class BusDeadlock(RunError):
+    """Every loop waits without a bound and nothing is in flight: the run cannot go on."""
 
-    def __init__(self, network: Optional[NetworkProfile] = None, seed: int = 0,
-                 repeat_s: Optional[float] = None, max_repeats: int = 0) -> None:
-        self._endpoints: dict[int, "BusEndpoint"] = {}
-        self.repeat_s, self.max_repeats = repeat_s, max_repeats
-        self.network = network if network is not None and "candidate" in network.topics else None
-        self.seed = seed
-        self.medium: Optional[Medium] = None
-        if self.network is not None and self.network.shared_medium is not None:
-            self.medium = Medium(self.network.shared_medium, self.network.queue_packets)
 
-    def endpoint(self, owner: int) -> "BusEndpoint":
-        ep = self._endpoints[owner] = BusEndpoint(self, owner)
+class _Proc:
+    __slots__ = ("gen", "waiting", "token", "done", "result")
+
+    def __init__(self, gen: Loop):
+        self.gen: Loop = gen
+        self.waiting: Optional[str] = None  # the topic its Receive waits on
+        self.token = 0  # invalidates the timer of a wait that ended by an arrival
+        self.done = False
+        self.result: Any = None
+
+
+class VirtualBus:
+    """Discrete-event execution of a run's loops over one network (or an ideal one)."""
+
+    def __init__(self, roster: Roster, network: Optional[Network] = None):
+        self.roster, self.network = roster, network
+        self.now = 0.0
+        self.taps: list[Tap] = []
+        self._procs: dict[str, _Proc] = {}
+        self._inbox: dict[str, dict[str, list]] = {}
+        self._ready: deque[tuple[str, Optional[str]]] = deque()  # (node, topic it receives on; None: start)
+        self._timers: list[tuple[float, int, str, int]] = []
+        self._order = itertools.count()
+        self.sent: dict[tuple[str, str], int] = {}  # (node, topic) -> samples published
+
+    def clock(self) -> float:
+        """The virtual time in seconds (what a loop's ``now`` returns)."""
+        return self.now
+
+    def spawn(self, name: str, loop: Loop) -> None:
+        """Add the loop of node ``name`` (``agent0``, ``sim``); it starts when :meth:`run` runs."""
+        self._procs[name] = _Proc(loop)
+        self._inbox[name] = {}
+        self._ready.append((name, None))
+
+    def result(self, name: str) -> Any:
+        """What node ``name``'s loop returned."""
+        return self._procs[name].result
+
+    # -- requests --------------------------------------------------------------------------------
+    def _send(self, src: str, topic: str, msg: Any) -> None:
+        key = (src, topic)
+        n = self.sent.get(key, 0)
+        self.sent[key] = n + 1
+        msg = dataclasses.replace(msg, seq=n & 0xFFFFFFFF)  # a copy: a re-send must not alter a delivered one
+        for tap in self.taps:
+            tap(topic, src, msg)
         if self.network is not None:
-            ep.emulator = NodeEmulator(self.network, self.seed, _name(owner),
-                                       topology=lambda topic, src: [], medium=self.medium)
-        return ep
-
-    def _deliver(self, msg: Candidate, sender: int) -> None:
-        if self.network is None:
-            for owner, ep in self._endpoints.items():
-                if owner != sender:
-                    ep.queue.append(msg)
+            self.network.send(self.now, topic, src, msg, payload_size(msg))
             return
-        t = self._endpoints[sender].clock
-        wire = wire_bytes(payload_size(msg), True, self.network.mac_overhead_bytes)
-        receivers = [ep for owner, ep in sorted(self._endpoints.items()) if owner != sender]
-        slot = None
-        if self.medium is not None:
-            slot = self.medium.occupy(t, wire, len(receivers))
-        for rank, ep in enumerate(receivers):
-            link = ep.emulator.link("candidate", _name(sender))
-            if self.medium is not None and slot is None:  # the sender's queue was full
-                link.stats.packets += 1
-                link.stats.queue_dropped += 1
-                t_deliver = None
-            else:
-                t_deliver = link.transmit(t, wire, slot(rank) if slot is not None else None)
-            if t_deliver is None and self.repeat_s:
-                t_deliver = self._repeat(link, t, wire, sender)
-            if t_deliver is not None:
-                ep.pending.push(t_deliver, t, msg)
+        for dst in self.roster.topology(topic, src):
+            self._arrive(dst, topic, msg)
 
-    def _repeat(self, link, t: float, wire: int, sender: int) -> Optional[float]:
-        """Delivery time of the first repeat of a dropped packet that gets through, if any."""
-        for m in range(1, self.max_repeats + 1):
-            t_m = t + m * self.repeat_s
-            self._endpoints[sender].repeats += 1
-            slot = self.medium.occupy(t_m, wire, 1) if self.medium is not None else None
-            if self.medium is not None and slot is None:
-                link.stats.packets += 1
-                link.stats.queue_dropped += 1
-                continue
-            t_deliver = link.transmit(t_m, wire, slot(0) if slot is not None else None)
-            if t_deliver is not None:
-                return t_deliver
-        return None
+    def _arrive(self, dst: str, topic: str, msg: Any) -> None:
+        box = self._inbox.get(dst)
+        if box is None:  # no loop at that node (e.g. a test without a simulator)
+            return
+        box.setdefault(topic, []).append(msg)
+        p = self._procs[dst]
+        if p.waiting == topic:
+            p.waiting = None
+            p.token += 1
+            self._ready.append((dst, topic))
 
+    def _serve(self, name: str, req: Any) -> None:
+        """Answer node ``name``'s requests until it waits for something that is not there yet."""
+        p, box = self._procs[name], self._inbox[name]
+        idle = 0  # empty zero-timeout receives in a row: a loop that polls without ever waiting
+        try:
+            while True:
+                if type(req) is Send:
+                    self._send(name, req.topic, req.msg)
+                    req = p.gen.send(None)
+                    continue
+                got = box.pop(req.topic, None)
+                if got or req.timeout_s <= 0.0:
+                    idle = 0 if got else idle + 1
+                    if idle > MAX_IDLE_POLLS:
+                        raise BusDeadlock(f"{name} polls {req.topic!r} without waiting at t={self.now:.6g} s: "
+                                          "its virtual time can never advance")
+                    req = p.gen.send(got or [])
+                    continue
+                p.waiting = req.topic
+                p.token += 1
+                if req.timeout_s != float("inf"):
+                    heapq.heappush(self._timers, (self.now + req.timeout_s, next(self._order), name, p.token))
+                return
+        except StopIteration as done:
+            p.done, p.result, p.waiting = True, done.value, None
 
-class BusEndpoint:
-    """One agent's side of the bus; a :class:`agents.policies.CandidateSource`."""
+    def _resume(self, name: str, topic: Optional[str]) -> None:
+        p = self._procs[name]
+        if p.done:
+            return
+        try:
+            req = next(p.gen) if topic is None else p.gen.send(self._inbox[name].pop(topic, []))
+        except StopIteration as done:
+            p.done, p.result = True, done.value
+            return
+        self._serve(name, req)
 
-    def __init__(self, bus: InMemoryBus, owner: int):
-        self.bus, self.owner = bus, owner
-        self.queue: deque[Candidate] = deque()
-        self.pending: DeliveryQueue = DeliveryQueue()  # emulated network: held until delivery
-        self.emulator: Optional[NodeEmulator] = None
-        self.clock = 0.0
-        self.published = 0
-        self.repeats = 0  # dropped candidates of this sender repeated by the bus
-
-    def publish(self, msg: Candidate) -> None:
-        self.published += 1
-        self.bus._deliver(msg, self.owner)
-
-    def poll_candidates(self, timeout_s: float) -> list[Candidate]:
-        if self.emulator is not None:
-            return self._poll_emulated(timeout_s)
-        if not self.queue:
-            self.clock += timeout_s  # nothing will arrive: waiting only passes time
-            return []
-        out = list(self.queue)
-        self.queue.clear()
-        return out
-
-    def _poll_emulated(self, timeout_s: float) -> list[Candidate]:
-        due = self.pending.pop_due(self.clock)
-        if due:
-            return due
-        nxt = self.pending.next_time()
-        if nxt is not None and nxt <= self.clock + timeout_s:
-            self.clock = max(self.clock, nxt)  # wait exactly until the next delivery
-            return self.pending.pop_due(self.clock)
-        self.clock += timeout_s
-        return []
-
-    def now(self) -> float:
-        return self.clock
-
-    def advance_to(self, t: float) -> None:
-        """Engine pacing: no endpoint clock runs behind simulated time."""
-        self.clock = max(self.clock, t)
-
-    def netem_stats(self) -> dict:
-        return self.emulator.stats() if self.emulator is not None else {}
+    # -- the event loop -------------------------------------------------------------------------------
+    def run(self, main: str) -> None:
+        """Run until node ``main``'s loop returns; then close every other loop (GeneratorExit)."""
+        procs, timers, ready = self._procs, self._timers, self._ready
+        try:
+            while not procs[main].done:
+                if ready:
+                    self._resume(*ready.popleft())
+                    continue
+                while timers and procs[timers[0][2]].token != timers[0][3]:
+                    heapq.heappop(timers)  # stale: that wait ended with an arrival
+                t_timer = timers[0][0] if timers else float("inf")
+                arrived = self.network.run_until(t_timer) if self.network is not None else []
+                if arrived:
+                    self.now = max(self.now, arrived[0].t)
+                    for d in arrived:
+                        self._arrive(d.dst, d.topic, d.msg)
+                    continue
+                if not timers:
+                    raise BusDeadlock(f"every loop waits without a bound at t={self.now:.6g} s")
+                t, _, name, _ = heapq.heappop(timers)
+                self.now = max(self.now, t)
+                p = procs[name]
+                topic, p.waiting = p.waiting, None
+                p.token += 1
+                self._resume(name, topic)
+        finally:
+            for p in procs.values():
+                if not p.done:
+                    p.gen.close()

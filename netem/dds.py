@@ -1,30 +1,34 @@
-"""The DDS transport: one participant per process, the netem layer on its receiving side.
+"""The DDS transport: one participant per process; data goes direct, or through the medium relay.
 
-Every process of a run (simulator, agents, recorder, launcher) owns one
-:class:`Node`: a Cyclone participant configured in code (:mod:`netem.ddsconfig`),
-publishing and subscribing in the run's partition, with the control topics
+Every process of a run (simulator, agents, recorder, launcher, medium relay)
+owns one :class:`Node`: a Cyclone participant configured in code
+(:mod:`netem.ddsconfig`), in the run's partition, with the control topics
 (ready / control / report) every process needs. The role classes add the data
-endpoints: :class:`AgentTransport` (a :class:`agents.policies.CandidateSource`
-and the agent process's link), :class:`SimTransport`, :class:`RecorderTap` and
-:class:`LauncherNode`.
+endpoints: :class:`AgentTransport`, :class:`SimTransport`, :class:`RecorderTap`
+and :class:`LauncherNode`; the relay is :mod:`netem.relay`. A process runs its
+loop (:mod:`netem.io`) with :func:`drive`, which performs each ``Send`` and
+``Receive`` on its node.
 
-Receiving side. Data samples are taken raw from DDS (their serialized size is
-the payload the link model charges), passed through this node's
-:class:`netem.links.NodeEmulator` (delay, loss, bandwidth, shared medium: a loss
-hits this receiver only) and held in a :class:`netem.delivery.DeliveryQueue`
-until their delivery time. Delays count from the sample's DDS source timestamp,
-so the real loopback latency is part of the emulated one, not added to it.
+Data paths. With an ideal network the data topics are published and read in the
+run's partition: every sample goes straight to its readers. With an emulated
+network (``relayed``) every writer publishes into the run's *tx* partition and
+every reader reads only its own *rx* partition; the medium relay between them
+(:class:`netem.relay.MediumRelay`) is the one process that holds the network
+model (:class:`netem.network.Network`), so all nodes share one picture of the
+links and the shared medium, exactly as on the in-process engine. The recorder
+reads what was sent (the tx partition, or the run's).
 
 Start-up handshake (:meth:`Node.wait_matched`, :meth:`Node.announce`,
 :meth:`Node.wait_ready`): each process waits until each of its endpoints has
 matched the peers it needs (its writers the readers, its readers the writers),
 then announces READY on the transient-local ready topic; the simulator waits
-for every agent's and recorder's READY before it publishes step 0. Every wait is
-bounded and a timeout names what is missing.
+for every agent's, recorder's (and the relay's) READY before it publishes step
+0. Every wait is bounded and a timeout names what is missing.
 
 Stop: a STOP command (simulator at the end, launcher on failure or Ctrl-C) seen
 during any wait of an agent or the simulator raises :class:`RunStopped`; so does
-a peer announcing FAILED.
+a peer announcing FAILED. A loop's ``Receive("control", t)`` returns the STOP
+command instead (the agent's linger after its last step).
 """
 
 from __future__ import annotations
@@ -33,7 +37,6 @@ import json
 import os
 import socket
 import time
-from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Optional
 
 from cyclonedds.core import DDSException, InstanceState, Policy, Qos, ReadCondition, SampleState, ViewState, WaitSet
@@ -45,11 +48,10 @@ from cyclonedds.topic import Topic
 from dmpc.errors import RunError
 from netem.dds_types import DATA_QOS, DATA_READER_QOS, LATCHED_QOS, RECORDER_QOS, TOPICS, from_idl, to_idl
 from netem.ddsconfig import DdsNetwork, check_domain_id
-from netem.delivery import DeliveryQueue
-from netem.links import NodeEmulator
+from netem.io import Loop, Receive
 from netem.messages import TOPICS as PLAIN
-from netem.messages import Candidate, Command, CommandKind, Input, Pose, Ready, ReadyState, Report
-from netem.settings import NetworkProfile
+from netem.messages import Command, CommandKind, Ready, ReadyState, Report
+from netem.topology import AGENT, LAUNCHER, RECORDER, SIM, Roster, node_name
 from netem.wire import decode, encode, payload_size
 
 try:  # raw samples: (bytes, info) in, bytes out -- the payload size for free, our fast CDR path
@@ -62,7 +64,6 @@ _ANY = SampleState.Any | ViewState.Any | InstanceState.Any
 #: a timed wait shorter than this spins instead of blocking: the kernel timer overshoots a
 #: blocking wait by ~0.2-0.3 ms here, which a precise emulated delay cannot afford
 SPIN_S = 0.0005
-SIM, AGENT, RECORDER, LAUNCHER = "sim", "agent", "recorder", "launcher"
 
 
 def clock() -> float:
@@ -114,32 +115,18 @@ def _release_domain(domain_id: int) -> None:
             pass
 
 
-def node_name(role: str, ident: int) -> str:
-    """Name of a node in link seeds and the topology: ``sim``, ``agent3``, ``recorder0``."""
-    return SIM if role == SIM else f"{role}{ident}"
-
-
 def run_partition(run_id: str) -> str:
     return f"dmpc-{run_id}" if run_id else "dmpc"
 
 
-@dataclass(frozen=True)
-class Roster:
-    """Who takes part in a run: N agents, one simulator, ``recorders`` recorders."""
+def tx_partition(run_id: str) -> str:
+    """Where every data writer publishes when the network is emulated (the relay reads it)."""
+    return run_partition(run_id) + ".tx"
 
-    agents: int
-    recorders: int = 1
 
-    def topology(self, topic: str, src: str) -> list[str]:
-        """Receivers (emulated network nodes) of a sample of ``topic`` sent by ``src``."""
-        agents = [f"agent{i}" for i in range(self.agents)]
-        if topic == "candidate":
-            return [a for a in agents if a != src]
-        if topic == "pose":
-            return agents
-        if topic == "input":
-            return [SIM]
-        return []
+def rx_partition(run_id: str, node: str) -> str:
+    """Where node ``node`` reads its data when the network is emulated (the relay writes it)."""
+    return f"{run_partition(run_id)}.rx.{node}"
 
 
 def take_raw(reader: DataReader, kind: type, n: int = 256) -> list[tuple[Any, Any, int]]:
@@ -152,6 +139,16 @@ def take_raw(reader: DataReader, kind: type, n: int = 256) -> list[tuple[Any, An
     if isinstance(ret, int):
         raise DDSException(ret, f"taking samples of {reader.topic.name}")
     return [(decode(kind, data), info, len(data)) for data, info in ret if info.valid_data]
+
+
+def take_bytes(reader: DataReader, n: int = 256) -> list[tuple[bytes, Any]]:
+    """Valid data samples as (serialized bytes, sample info): what the relay passes on unchanged."""
+    if _ddspy_take is None:  # pragma: no cover
+        return [(s.serialize(), s.sample_info) for s in reader.take(n) if s.sample_info.valid_data]
+    ret = _ddspy_take(reader._ref, _ANY, n)
+    if isinstance(ret, int):
+        raise DDSException(ret, f"taking samples of {reader.topic.name}")
+    return [(data, info) for data, info in ret if info.valid_data]
 
 
 def take_control(reader: DataReader, n: int = 64) -> list[Any]:
@@ -167,10 +164,11 @@ class Node:
     raise_on_stop = True
 
     def __init__(self, role: str, ident: int, roster: Roster, *, domain_id: int, run_id: str = "",
-                 network: Optional[DdsNetwork] = None):
+                 network: Optional[DdsNetwork] = None, relayed: bool = False):
+        """``relayed``: the run's network is emulated, data goes through the medium relay."""
         self.role, self.ident, self.roster = role, int(ident), roster
         self.name = node_name(role, ident)
-        self.run_id = run_id
+        self.run_id, self.relayed = run_id, relayed
         network = network or DdsNetwork.loopback(roster.agents + 2 + roster.recorders + 4)
         self.network = network
         self.domain_id = check_domain_id(domain_id)
@@ -187,6 +185,8 @@ class Node:
         part = Qos(Policy.Partition([run_partition(run_id)]))
         self.pub = Publisher(self.dp, part)
         self.sub = Subscriber(self.dp, part)
+        self._pubs: dict[str, Publisher] = {run_partition(run_id): self.pub}
+        self._subs: dict[str, Subscriber] = {run_partition(run_id): self.sub}
         self.ws = WaitSet(self.dp)
         self._topics: dict[str, Topic] = {}
         self._writers: dict[str, DataWriter] = {}
@@ -215,19 +215,44 @@ class Node:
             t = self._topics[name] = Topic(self.dp, tname, dtype)
         return t
 
-    def writer(self, name: str, qos: Qos) -> DataWriter:
-        w = self._writers.get(name)
+    def _publisher(self, partition: str) -> Publisher:
+        pub = self._pubs.get(partition)
+        if pub is None:
+            pub = self._pubs[partition] = Publisher(self.dp, Qos(Policy.Partition([partition])))
+        return pub
+
+    def _subscriber(self, partition: str) -> Subscriber:
+        sub = self._subs.get(partition)
+        if sub is None:
+            sub = self._subs[partition] = Subscriber(self.dp, Qos(Policy.Partition([partition])))
+        return sub
+
+    def writer(self, name: str, qos: Qos, partition: Optional[str] = None, key: Optional[str] = None) -> DataWriter:
+        """The writer of topic ``name`` (in ``partition``, default the run's), one per ``key``."""
+        key = key or name
+        w = self._writers.get(key)
         if w is None:
-            w = self._writers[name] = DataWriter(self.pub, self.topic(name), qos)
-            self.seq[name] = 0
+            pub = self.pub if partition is None else self._publisher(partition)
+            w = self._writers[key] = DataWriter(pub, self.topic(name), qos)
+            self.seq[key] = 0
         return w
 
-    def reader(self, name: str, qos: Qos) -> DataReader:
-        r = DataReader(self.sub, self.topic(name), qos)
+    def reader(self, name: str, qos: Qos, partition: Optional[str] = None) -> DataReader:
+        """A reader of topic ``name`` in ``partition`` (default the run's), woken in this node's wait set."""
+        sub = self.sub if partition is None else self._subscriber(partition)
+        r = DataReader(sub, self.topic(name), qos)
         cond = ReadCondition(r, _ANY)
         self.ws.attach(cond)
         self._conds.append(cond)
         return r
+
+    def data_writer(self, topic: str) -> DataWriter:
+        """The writer of a data topic: into the relay's tx partition when relayed."""
+        return self.writer(topic, DATA_QOS, tx_partition(self.run_id) if self.relayed else None)
+
+    def data_reader(self, topic: str, qos: Qos = DATA_READER_QOS) -> DataReader:
+        """A reader of a data topic: this node's rx partition when relayed."""
+        return self.reader(topic, qos, rx_partition(self.run_id, self.name) if self.relayed else None)
 
     def collect_reports(self) -> None:
         """Also keep every process's final report (launcher, recorder)."""
@@ -252,6 +277,15 @@ class Node:
         if ret < 0:
             raise DDSException(ret, f"{self.name}: writing a {topic} sample")
         return len(data)
+
+    def write_bytes(self, writer: DataWriter, data: bytes, topic: str) -> None:
+        """Write a sample given as its serialized bytes (the relay's pass-through)."""
+        if _ddspy_write is None or writer._use_version_2:  # pragma: no cover - other cyclonedds builds
+            writer.write(TOPICS[topic][1].deserialize(data))
+            return
+        ret = _ddspy_write(writer._ref, data)
+        if ret < 0:
+            raise DDSException(ret, f"{self.name}: relaying a {topic} sample")
 
     def to_local(self, source_ns: int) -> float:
         return (source_ns + self._mono_minus_wall_ns) * 1e-9
@@ -314,19 +348,19 @@ class Node:
                 return
             pause(left)
 
-    def poll_queue(self, queue: DeliveryQueue, timeout_s: float) -> list:
-        """Items of ``queue`` due now; if none, wait at most ``timeout_s`` for some."""
-        now = clock()
-        end = now + max(0.0, timeout_s)
+    def poll_queue(self, queue: list, timeout_s: float) -> list:
+        """Everything in ``queue`` (emptied); if nothing is there, wait at most ``timeout_s`` for some."""
+        end = clock() + max(0.0, timeout_s)
         while True:
             self.pump()
             self.check()
-            now = clock()
-            due = queue.pop_due(now)
-            if due or now >= end:
-                return due
-            nxt = queue.next_time()
-            left = (end if nxt is None else min(end, nxt)) - now
+            if queue:
+                out = queue[:]
+                queue.clear()
+                return out
+            left = end - clock()
+            if left <= 0.0:
+                return []
             if left > SPIN_S:
                 self.wait(left - SPIN_S)
 
@@ -438,165 +472,129 @@ class Node:
 
 
 class _DataIn:
-    """A data reader feeding this node's emulated links and its delivery queue."""
+    """A data reader feeding this node's queue of one topic (what ``Receive(topic)`` takes)."""
 
-    def __init__(self, node: Node, topic: str, qos: Qos, sender_of: Callable[[Any], int],
-                 emulator: Optional[NodeEmulator], deliver: bool = True,
-                 name_of: Callable[[int], str] = lambda i: f"agent{i}"):
-        """``sender_of(msg)`` is the sending robot's index (or 0 for the simulator), ``name_of``
-        turns it into the node name of the link models."""
-        self.node, self.topic, self.sender_of, self.name_of = node, topic, sender_of, name_of
-        self._names: dict[int, str] = {}
-        self.em, self.deliver = emulator, deliver
-        self.arrival_timebase = emulator is not None and emulator.profile.timebase == "arrival"
-        self.reader = node.reader(topic, qos)
-        self.kind = PLAIN[topic]
-        self.queue: DeliveryQueue = DeliveryQueue()
+    def __init__(self, node: Node, topic: str, qos: Qos = DATA_READER_QOS):
+        self.node, self.topic, self.kind = node, topic, PLAIN[topic]
+        self.reader = node.data_reader(topic, qos)
+        self.queue: list = []
         self.received = 0
-        self.delivered = 0
-        self.latency_sum_s = 0.0  # delivery (≥ real arrival) - send, of the delivered samples
         node.add_pump(self.ingest)
 
     def ingest(self) -> None:
         got = take_raw(self.reader, self.kind)
         if not got:
             return
-        t_arr = clock()
-        em, topic, push = self.em, self.topic, self.queue.push
-        offset = self.node._mono_minus_wall_ns
-        for msg, info, size in got:
-            t_send = (info.source_timestamp + offset) * 1e-9
-            if t_send > t_arr or self.arrival_timebase:
-                t_send = t_arr
-            if em is None:
-                push(t_arr, t_send, msg)
-                continue
-            src = self._names.get(self.sender_of(msg))
-            if src is None:
-                src = self._names[self.sender_of(msg)] = self.name_of(self.sender_of(msg))
-            if not self.deliver:
-                em.overhear(topic, src, t_send, size)
-                continue
-            self.received += 1
-            t = em.receive(topic, src, t_send, size)
-            if t is not None:
-                if t < t_arr:
-                    t = t_arr
-                self.delivered += 1
-                self.latency_sum_s += t - t_send
-                push(t, t_send, msg)
+        self.received += len(got)
+        # samples of one take are grouped by key, not in arrival order: restore the send order
+        got.sort(key=lambda g: g[1].source_timestamp)
+        self.queue.extend(msg for msg, _, _ in got)
 
     def poll(self, timeout_s: float) -> list:
         return self.node.poll_queue(self.queue, timeout_s)
 
 
-def _netem_stats(emulator: Optional[NodeEmulator], inputs: list[_DataIn]) -> dict:
-    """The emulator's per-topic link totals plus the observed latency (real arrival included)."""
-    if emulator is None:
-        return {}
-    out = emulator.stats()
-    for d in inputs:
-        if d.deliver and d.topic in out and d.delivered:
-            out[d.topic]["observed_latency_ms"] = 1e3 * d.latency_sum_s / d.delivered
-    return out
+class DataNode(Node):
+    """A node that runs a loop (:mod:`netem.io`): ``send`` and ``receive`` by topic name."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.inputs: dict[str, _DataIn] = {}
+
+    def receive(self, topic: str, timeout_s: float) -> list:
+        """``Receive(topic, timeout_s)``: the samples that arrived; for ``control``, the STOP command."""
+        if topic == "control":
+            stop = self.wait_stop(timeout_s)
+            return [stop] if stop is not None else []
+        return self.inputs[topic].poll(timeout_s)
+
+    def send(self, topic: str, msg: Any) -> None:
+        self.publish(topic, msg)
+
+    def now(self) -> float:
+        return clock()
 
 
-def _emulator(profile: Optional[NetworkProfile], seed: int, me: str, roster: Roster) -> Optional[NodeEmulator]:
-    return None if profile is None else NodeEmulator(profile, seed, me, topology=roster.topology)
+def drive(loop: Loop, node: DataNode) -> Any:
+    """Run ``loop`` on ``node``: each Send published, each Receive waited for on the wall clock.
+
+    Whatever the node raises (a stopped run, Ctrl-C) closes the loop first, so its own
+    ``finally`` blocks run, then propagates. Returns what the loop returns.
+    """
+    resp = None
+    while True:
+        try:
+            req = loop.send(resp)
+        except StopIteration as done:
+            return done.value
+        try:
+            if type(req) is Receive:
+                resp = node.receive(req.topic, req.timeout_s)
+            else:
+                node.send(req.topic, req.msg)
+                resp = None
+        except BaseException:
+            loop.close()
+            raise
 
 
 # -- roles ------------------------------------------------------------------------------------------
-class AgentTransport(Node):
-    """Robot ``robot``'s side: candidates in/out (a CandidateSource), poses in, inputs out."""
+class AgentTransport(DataNode):
+    """Robot ``robot``'s side: candidates in and out, poses in, inputs out."""
 
-    def __init__(self, robot: int, roster: Roster, *, profile: Optional[NetworkProfile] = None,
-                 seed: int = 0, domain_id: int, run_id: str = "", network: Optional[DdsNetwork] = None):
-        super().__init__(AGENT, robot, roster, domain_id=domain_id, run_id=run_id, network=network)
+    def __init__(self, robot: int, roster: Roster, *, domain_id: int, run_id: str = "",
+                 network: Optional[DdsNetwork] = None, relayed: bool = False):
+        super().__init__(AGENT, robot, roster, domain_id=domain_id, run_id=run_id, network=network,
+                         relayed=relayed)
         n, r = roster.agents, roster.recorders
-        self.emulator = _emulator(profile, seed, self.name, roster)
-        cw = self.writer("candidate", DATA_QOS)
-        iw = self.writer("input", DATA_QOS)
-        self._cand = _DataIn(self, "candidate", DATA_READER_QOS, lambda m: m.sender, self.emulator)
-        self._pose = _DataIn(self, "pose", DATA_READER_QOS, lambda m: 0, self.emulator, name_of=lambda i: SIM)
-        self.expect("candidate writer -> other agents and recorders", cw, n - 1 + r)
-        self.expect("candidate reader <- other agents", self._cand.reader, n - 1)
-        self.expect("pose reader <- simulator", self._pose.reader, 1)
-        self.expect("input writer -> simulator and recorders", iw, 1 + r)
+        cw = self.data_writer("candidate")
+        iw = self.data_writer("input")
+        self.inputs = {"candidate": _DataIn(self, "candidate"), "pose": _DataIn(self, "pose")}
+        relay = 1 if relayed else 0
+        self.expect("candidate writer -> " + ("relay and recorders" if relayed else "other agents and recorders"),
+                    cw, (relay if relayed else n - 1) + r)
+        self.expect("candidate reader <- " + ("relay" if relayed else "other agents"),
+                    self.inputs["candidate"].reader, relay if relayed else n - 1)
+        self.expect("pose reader <- " + ("relay" if relayed else "simulator"), self.inputs["pose"].reader, 1)
+        self.expect("input writer -> " + ("relay and recorders" if relayed else "simulator and recorders"),
+                    iw, 1 + r)
         self.expect("control reader <- simulator", self._control_r, 1)
-        if self.emulator is not None and self.emulator.medium is not None:
-            # the shared medium also carries the other agents' inputs to the simulator
-            ov = _DataIn(self, "input", DATA_READER_QOS, lambda m: m.robot, self.emulator, deliver=False)
-            self.expect("input reader (shared medium) <- other agents", ov.reader, n - 1)
-
-    def now(self) -> float:
-        return clock()
-
-    def poll_candidates(self, timeout_s: float) -> list[Candidate]:
-        return self._cand.poll(timeout_s)
-
-    def poll_poses(self, timeout_s: float) -> list[Pose]:
-        return self._pose.poll(timeout_s)
-
-    def publish_candidate(self, msg: Candidate) -> None:
-        size = self.publish("candidate", msg)
-        if self.emulator is not None:
-            self.emulator.send("candidate", clock(), size)
-
-    def publish_input(self, msg: Input) -> None:
-        size = self.publish("input", msg)
-        if self.emulator is not None:
-            self.emulator.send("input", clock(), size)
-
-    def netem_stats(self) -> dict:
-        return _netem_stats(self.emulator, [self._cand, self._pose])
 
 
-class SimTransport(Node):
+class SimTransport(DataNode):
     """The simulator's side: poses out, inputs in, START/STOP/PROGRESS out."""
 
-    def __init__(self, roster: Roster, *, profile: Optional[NetworkProfile] = None, seed: int = 0,
-                 domain_id: int, run_id: str = "", network: Optional[DdsNetwork] = None):
-        super().__init__(SIM, 0, roster, domain_id=domain_id, run_id=run_id, network=network)
+    def __init__(self, roster: Roster, *, domain_id: int, run_id: str = "", network: Optional[DdsNetwork] = None,
+                 relayed: bool = False):
+        super().__init__(SIM, 0, roster, domain_id=domain_id, run_id=run_id, network=network, relayed=relayed)
         n, r = roster.agents, roster.recorders
-        self.emulator = _emulator(profile, seed, SIM, roster)
-        pw = self.writer("pose", DATA_QOS)
+        pw = self.data_writer("pose")
         cw = self.writer("control", LATCHED_QOS)
-        self._inputs = _DataIn(self, "input", DATA_READER_QOS, lambda m: m.robot, self.emulator)
-        self.expect("pose writer -> agents and recorders", pw, n + r)
-        self.expect("input reader <- agents", self._inputs.reader, n)
-        self.expect("control writer -> agents and recorders", cw, n + r)
-        if self.emulator is not None and self.emulator.medium is not None:
-            ov = _DataIn(self, "candidate", DATA_READER_QOS, lambda m: m.sender, self.emulator, deliver=False)
-            self.expect("candidate reader (shared medium) <- agents", ov.reader, n)
-
-    def now(self) -> float:
-        return clock()
-
-    def publish_pose(self, msg: Pose) -> None:
-        size = self.publish("pose", msg)
-        if self.emulator is not None:
-            self.emulator.send("pose", clock(), size)
-
-    def poll_inputs(self, timeout_s: float) -> list[Input]:
-        return self._inputs.poll(timeout_s)
-
-    def netem_stats(self) -> dict:
-        return _netem_stats(self.emulator, [self._inputs])
+        self.inputs = {"input": _DataIn(self, "input")}
+        self.expect("pose writer -> " + ("relay and recorders" if relayed else "agents and recorders"), pw,
+                    (1 if relayed else n) + r)
+        self.expect("input reader <- " + ("relay" if relayed else "agents"), self.inputs["input"].reader,
+                    1 if relayed else n)
+        self.expect("control writer -> agents and recorders" + (" and relay" if relayed else ""), cw,
+                    n + r + (1 if relayed else 0))
 
 
 class RecorderTap(Node):
-    """Sees every data sample unimpaired (KeepAll), with its receive and source times."""
+    """Sees every data sample as sent (KeepAll), with its receive and source times."""
 
     raise_on_stop = False
 
     def __init__(self, roster: Roster, ident: int = 0, *, domain_id: int, run_id: str = "",
-                 network: Optional[DdsNetwork] = None, on_sample: Callable[[str, Any, Any, int, int], None]):
-        super().__init__(RECORDER, ident, roster, domain_id=domain_id, run_id=run_id, network=network)
+                 network: Optional[DdsNetwork] = None, relayed: bool = False,
+                 on_sample: Callable[[str, Any, Any, int, int], None]):
+        super().__init__(RECORDER, ident, roster, domain_id=domain_id, run_id=run_id, network=network,
+                         relayed=relayed)
         n = roster.agents
         self.collect_reports()
         self.on_sample = on_sample
+        sent = tx_partition(run_id) if relayed else None  # what the senders sent, before the network
         for topic, count in (("pose", 1), ("candidate", n), ("input", n)):
-            rd = self.reader(topic, RECORDER_QOS)
+            rd = self.reader(topic, RECORDER_QOS, sent)
             self.expect(f"{topic} reader <- writers", rd, count)
             self.add_pump(lambda rd=rd, topic=topic: self._take(topic, rd))
         self.expect("control reader <- simulator", self._control_r, 1)

@@ -1,9 +1,9 @@
-"""The emulated network: pure, clock-agnostic link models (what kernel netem would do).
+"""The link models: pure, clock-agnostic (what kernel netem would do), composed by :mod:`netem.network`.
 
 Given a packet's send time and size, a link answers with its delivery time or a
-drop; it never reads a clock itself, so the same objects run on wall clock (the
-DDS transport, :mod:`netem.dds`) and on the virtual clocks of the in-memory bus
-(:mod:`netem.bus`). Per packet, in this order:
+drop; it never reads a clock itself, so the same objects run on the wall clock
+(the DDS engine's medium relay) and on the virtual clock of the in-process
+engine. Per packet, in this order:
 
 1. capacity: a FIFO server, either the link's own (``bandwidth_kbps``) or the
    shared half-duplex medium (``shared_medium``) that every transmission of every
@@ -28,8 +28,8 @@ import math
 import random
 import zlib
 from collections import deque
-from dataclasses import dataclass, field
-from typing import Callable, Optional, Sequence
+from dataclasses import dataclass
+from typing import Optional
 
 import numpy as np
 
@@ -142,11 +142,12 @@ class LinkStats:
     delivered: int = 0
     lost: int = 0
     queue_dropped: int = 0
+    outage: int = 0  # dropped because an outage window of the link was open
     wire_bytes: int = 0
     latency_sum_s: float = 0.0
 
     def add(self, other: "LinkStats") -> None:
-        for f in ("packets", "delivered", "lost", "queue_dropped", "wire_bytes", "latency_sum_s"):
+        for f in ("packets", "delivered", "lost", "queue_dropped", "outage", "wire_bytes", "latency_sum_s"):
             setattr(self, f, getattr(self, f) + getattr(other, f))
 
     def as_dict(self) -> dict:
@@ -155,16 +156,50 @@ class LinkStats:
             "delivered": self.delivered,
             "lost": self.lost,
             "queue_dropped": self.queue_dropped,
+            "outage": self.outage,
             "wire_bytes": self.wire_bytes,
             "mean_latency_ms": 1e3 * self.latency_sum_s / self.delivered if self.delivered else None,
             "delivered_fraction": self.delivered / self.packets if self.packets else None,
         }
 
 
+@dataclass
+class Window:
+    """A time window of one link: an outage, or another loss process or delay (:class:`LinkEvent`)."""
+
+    start: float
+    end: float
+    outage: bool
+    loss: Optional[Loss]
+    delay_s: Optional[float]
+
+
+def link_windows(profile: NetworkProfile, seed: int, topic: str, src: str, dst: str) -> list[Window]:
+    """The event windows of the link src -> dst, in simulated time."""
+    out = []
+    for n, e in enumerate(profile.events):
+        if not e.matches(src, dst):
+            continue
+        loss = None
+        if e.loss is not None:
+            loss = make_loss(profile.model_copy(update={"loss": e.loss}),
+                             random.Random(derive_seed(seed, "event", str(n), topic, src, dst)))
+        out.append(Window(e.start_s, e.end_s, e.outage, loss,
+                          None if e.delay_ms is None else e.delay_ms / 1e3))
+    return out
+
+
 class Link:
-    """Sender -> receiver link of one topic (capacity unless shared, loss, delay, jitter)."""
+    """Sender -> receiver link of one topic (capacity unless shared, loss, delay, jitter, events).
+
+    ``profile`` is the network profile; the link's own conditions are
+    ``profile.for_link(src, dst)`` (the per-link overrides applied), and the event
+    windows that select it change them for a while, by the sample's simulated time.
+    """
 
     def __init__(self, profile: NetworkProfile, seed: int, topic: str, src: str, dst: str):
+        self.windows = link_windows(profile, seed, topic, src, dst)
+        profile = profile.for_link(src, dst)
         self.profile = profile
         self.loss = make_loss(profile, random.Random(derive_seed(seed, "loss", topic, src, dst)))
         self._jitter_rng = random.Random(derive_seed(seed, "jitter", topic, src, dst))
@@ -177,7 +212,7 @@ class Link:
         self.stats = LinkStats()
         # nothing to emulate but the bookkeeping (ideal profile): the cheap path of transmit
         self._pass = (self.server is None and type(self.loss) is Loss and self.delay_s == 0.0
-                      and self.jitter_s == 0.0)
+                      and self.jitter_s == 0.0 and not self.windows)
 
     def _jitter(self) -> float:
         if self.jitter_s == 0.0:
@@ -186,11 +221,14 @@ class Link:
             return self._jitter_rng.gauss(0.0, self.jitter_s)
         return self._jitter_rng.uniform(-self.jitter_s, self.jitter_s)
 
-    def transmit(self, t_send: float, wire: int, t_sent: Optional[float] = None) -> Optional[float]:
+    def transmit(self, t_send: float, wire: int, t_sent: Optional[float] = None,
+                 t_sim: Optional[float] = None) -> Optional[float]:
         """Delivery time of a packet of ``wire`` bytes sent at t_send, or None if dropped.
 
         ``t_sent``: when its transmission ended on a shared medium (computed by the
         caller, :class:`Medium`); None means this link's own capacity (or none).
+        ``t_sim``: the sample's simulated time, which the event windows are in
+        (default: ``t_send``).
         """
         st = self.stats
         st.packets += 1
@@ -209,10 +247,19 @@ class Link:
                     st.queue_dropped += 1
                     return None
                 t_sent = end
-        if self.loss.lost():
+        loss, delay = self.loss, self.delay_s
+        when = t_send if t_sim is None else t_sim
+        for w in self.windows:
+            if w.start <= when < w.end:
+                if w.outage:
+                    st.outage += 1
+                    return None
+                loss = w.loss if w.loss is not None else loss
+                delay = w.delay_s if w.delay_s is not None else delay
+        if loss.lost():
             st.lost += 1
             return None
-        t = max(t_send, t_sent + self.delay_s + self._jitter())
+        t = max(t_send, t_sent + delay + self._jitter())
         if not self.profile.reorder:
             t = max(t, self.last)
             self.last = t
@@ -230,110 +277,13 @@ class Medium:
         self.samples = 0
         self.dropped = 0
 
-    def occupy(self, t_send: float, wire: int, receivers: int) -> Optional[Callable[[int], float]]:
-        """Put one sample for ``receivers`` nodes on the air; returns rank -> end of that copy."""
+    def occupy(self, t_send: float, wire: int, receivers: int) -> tuple[Optional[float], float]:
+        """Put one sample for ``receivers`` nodes on the air: (end of the first copy, spacing of the
+        copies), the copy for receiver rank r ending at first + r·spacing; (None, 0) if the queue was full."""
         copies = 1 if self.s.multicast else max(1, receivers)
         self.samples += 1
         first_end = self.server.serve(t_send, wire, copies)
         if first_end is None:
             self.dropped += 1
-            return None
-        if self.s.multicast:
-            return lambda rank: first_end
-        air = self.server.airtime(wire)
-        return lambda rank: first_end + rank * air
-
-
-# -- the links of one receiving node ---------------------------------------------------------------
-#: (topic, sender) -> receivers of that sample, in a fixed order (the unicast copy order)
-Topology = Callable[[str, str], Sequence[str]]
-
-
-@dataclass
-class NodeEmulator:
-    """The emulated links *into* one node, plus (shared mode) its picture of the medium.
-
-    ``receive`` for a sample addressed to this node; ``overhear`` for a sample it
-    sees only because it occupies the shared medium; ``send`` for its own
-    transmissions (they occupy the medium too). Without a shared medium only
-    ``receive`` does anything.
-
-    On DDS every process keeps its own picture of the medium, built from every
-    sample it sees (it subscribes to the others' traffic for that), in the order
-    the samples reach it: samples sent within a fraction of a millisecond of each
-    other may be served in a slightly different order at different receivers. The
-    recorder is an observer, not a node of the emulated network (its copies take no
-    airtime). On the in-memory bus there is one medium for all, exactly.
-    """
-
-    profile: NetworkProfile
-    seed: int
-    node: str
-    topology: Optional[Topology] = None
-    medium: Optional[Medium] = None
-    links: dict[tuple[str, str], Link] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        if self.profile.shared_medium is not None and self.medium is None:
-            self.medium = Medium(self.profile.shared_medium, self.profile.queue_packets)
-        if self.medium is not None and self.topology is None:
-            raise ValueError("a shared medium needs the topology (who receives each topic)")
-        self._mac = self.profile.mac_overhead_bytes
-        self._per_packet = wire_bytes(0, True, self._mac)  # headers of one packet
-        self.applies = frozenset(self.profile.topics)
-        self._by_topic: dict[str, dict[str, Link]] = {}
-
-    def wire(self, payload_bytes: int) -> int:
-        if payload_bytes <= FRAGMENT_BYTES:
-            return payload_bytes + self._per_packet
-        return wire_bytes(payload_bytes, True, self._mac)
-
-    def link(self, topic: str, src: str) -> Link:
-        links = self._by_topic.get(topic)
-        if links is None:
-            links = self._by_topic[topic] = {}
-        ln = links.get(src)
-        if ln is None:
-            ln = links[src] = self.links[(topic, src)] = Link(self.profile, self.seed, topic, src, self.node)
-        return ln
-
-    def receive(self, topic: str, src: str, t_send: float, payload_bytes: int) -> Optional[float]:
-        """Delivery time at this node of a sample ``src`` sent at t_send, or None if dropped."""
-        if topic not in self.applies:
-            return t_send
-        if self.medium is None:  # the common case, kept short: it runs for every sample
-            links = self._by_topic.get(topic)
-            ln = links.get(src) if links is not None else None
-            if ln is None:
-                ln = self.link(topic, src)
-            return ln.transmit(t_send, payload_bytes + self._per_packet if payload_bytes <= FRAGMENT_BYTES
-                               else self.wire(payload_bytes))
-        wire = self.wire(payload_bytes)
-        receivers = list(self.topology(topic, src))
-        slot = self.medium.occupy(t_send, wire, len(receivers))
-        ln = self.link(topic, src)
-        if slot is None:  # the sender's queue for the medium was full
-            ln.stats.packets += 1
-            ln.stats.wire_bytes += wire
-            ln.stats.queue_dropped += 1
-            return None
-        return ln.transmit(t_send, wire, slot(receivers.index(self.node) if self.node in receivers else 0))
-
-    def overhear(self, topic: str, src: str, t_send: float, payload_bytes: int) -> None:
-        if self.medium is not None and topic in self.applies:
-            self.medium.occupy(t_send, self.wire(payload_bytes), len(self.topology(topic, src)))
-
-    def send(self, topic: str, t_send: float, payload_bytes: int) -> None:
-        self.overhear(topic, self.node, t_send, payload_bytes)
-
-    def stats(self) -> dict:
-        """Per topic: totals over the links into this node (plus the medium's view)."""
-        out: dict[str, dict] = {}
-        per_topic: dict[str, LinkStats] = {}
-        for (topic, _src), ln in sorted(self.links.items()):
-            per_topic.setdefault(topic, LinkStats()).add(ln.stats)
-        for topic, st in per_topic.items():
-            out[topic] = st.as_dict()
-        if self.medium is not None:
-            out["medium"] = {"samples": self.medium.samples, "dropped": self.medium.dropped}
-        return out
+            return None, 0.0
+        return first_end, 0.0 if self.s.multicast else self.server.airtime(wire)

@@ -95,6 +95,62 @@ class SharedMedium(BaseModel):
 
 
 Topic = Literal["pose", "candidate", "input"]
+#: a link end: a robot's index (its agent) or the simulator
+Endpoint = Union[Annotated[int, Field(ge=0)], Literal["sim"]]
+
+
+class LinkSelector(BaseModel):
+    """Which links a setting applies to: those of one robot (to and from it), one sender -> receiver
+    pair, every link from a sender or into a receiver, or (nothing given) every link."""
+
+    model_config = _STRICT
+    robot: Optional[Annotated[int, Field(ge=0)]] = Field(None, description="every link to or from this robot")
+    sender: Optional[Endpoint] = Field(None, description="links from this robot index or 'sim'")
+    receiver: Optional[Endpoint] = Field(None, description="links into this robot index or 'sim'")
+
+    @model_validator(mode="after")
+    def _one_way(self) -> "LinkSelector":
+        if self.robot is not None and (self.sender is not None or self.receiver is not None):
+            raise ValueError("give either robot or sender/receiver, not both")
+        return self
+
+    def matches(self, src: str, dst: str) -> bool:
+        """Whether the link from node ``src`` to node ``dst`` (``agent3``, ``sim``) is selected."""
+        def name(end) -> str:
+            return "sim" if end == "sim" else f"agent{end}"
+        if self.robot is not None:
+            return name(self.robot) in (src, dst)
+        return ((self.sender is None or name(self.sender) == src)
+                and (self.receiver is None or name(self.receiver) == dst))
+
+    def robots(self) -> list[int]:
+        return [r for r in (self.robot, self.sender, self.receiver) if isinstance(r, int)]
+
+
+class LinkOverride(LinkSelector):
+    """Conditions of the selected links that differ from the profile, for the whole run."""
+
+    delay_ms: Optional[float] = Field(None, ge=0.0, description="fixed one-way delay in ms")
+    jitter_ms: Optional[float] = Field(None, ge=0.0, description="jitter in ms")
+    loss: Optional[LossSettings] = Field(None, description="the loss process of these links")
+
+
+class LinkEvent(LinkSelector):
+    """A window of time in which the selected links change: an outage, a loss rate, a delay."""
+
+    start_s: float = Field(ge=0.0, description="simulated time the window opens, s")
+    end_s: float = Field(gt=0.0, description="simulated time the window closes, s")
+    outage: bool = Field(False, description="every packet on these links is lost")
+    loss: Optional[LossSettings] = Field(None, description="the loss process during the window")
+    delay_ms: Optional[float] = Field(None, ge=0.0, description="the one-way delay during the window, ms")
+
+    @model_validator(mode="after")
+    def _window(self) -> "LinkEvent":
+        if self.end_s <= self.start_s:
+            raise ValueError(f"end_s={self.end_s} must be after start_s={self.start_s}")
+        if not self.outage and self.loss is None and self.delay_ms is None:
+            raise ValueError("an event changes something: give outage, loss or delay_ms")
+        return self
 
 
 class NetworkProfile(BaseModel):
@@ -127,6 +183,8 @@ class NetworkProfile(BaseModel):
         description="delays count from the sender's source timestamp (same-clock hosts) "
         "or from the arrival at the receiver (hosts without synchronised clocks)",
     )
+    links: tuple[LinkOverride, ...] = Field((), description="per-robot or per-pair conditions")
+    events: tuple[LinkEvent, ...] = Field((), description="windows of time in which links change")
 
     @model_validator(mode="after")
     def _one_capacity(self) -> "NetworkProfile":
@@ -136,11 +194,24 @@ class NetworkProfile(BaseModel):
 
     @property
     def can_lose(self) -> bool:
-        """Packets may be dropped (a loss model, or a queue limit): senders must re-send."""
-        return self.loss.mean_rate > 0.0 or self.queue_packets is not None
+        """Packets may be dropped (a loss model, a queue limit, a lossy link or an event): senders
+        must re-send."""
+        return (self.loss.mean_rate > 0.0 or self.queue_packets is not None
+                or any(o.loss is not None and o.loss.mean_rate > 0.0 for o in self.links)
+                or any(e.outage or (e.loss is not None and e.loss.mean_rate > 0.0) for e in self.events))
 
     @property
     def is_ideal(self) -> bool:
-        """Nothing is delayed, lost or rate-limited."""
+        """Nothing is delayed, lost or rate-limited, anywhere, at any time."""
         return (self.delay_ms == 0.0 and self.jitter_ms == 0.0 and self.loss.mean_rate == 0.0
-                and self.bandwidth_kbps is None and self.shared_medium is None)
+                and self.bandwidth_kbps is None and self.shared_medium is None and not self.links
+                and not self.events)
+
+    def for_link(self, src: str, dst: str) -> "NetworkProfile":
+        """The profile of one link: this one with the overrides that select it applied in order."""
+        update: dict = {}
+        for o in self.links:
+            if o.matches(src, dst):
+                update.update({k: getattr(o, k) for k in ("delay_ms", "jitter_ms", "loss")
+                               if getattr(o, k) is not None})
+        return self.model_copy(update=update) if update else self

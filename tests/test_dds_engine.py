@@ -102,10 +102,9 @@ def test_ten_percent_loss_no_wait_converges_and_receives_ninety_percent():
     agents = sm["agents"]
     assert sum(a["deadline_misses"] for a in agents) > 0
     assert sum(a["newer_used"] for a in agents) > 0  # paper 5.3: a newer message is used
-    # the links really dropped about 10 % of the candidates
-    lost = sum(a["netem"]["candidate"]["lost"] for a in agents)
-    packets = sum(a["netem"]["candidate"]["packets"] for a in agents)
-    assert abs(lost / packets - 0.1) <= 0.02
+    # the relay's links really dropped about 10 % of the candidates
+    net = sm["network"]["topics"]["candidate"]
+    assert abs(net["lost"] / net["packets"] - 0.1) <= 0.02 and sm["dds"]["relayed"]
     assert sm["recorder"]["complete_capture"]
 
 
@@ -119,8 +118,8 @@ def test_waiting_over_a_congested_shared_medium_does_not_deadlock():
     agents = sm["agents"]
     assert all(a["candidate_resends"] > 0 for a in agents) and sum(a["resends"] for a in agents) > 0
     assert 0.9 <= sm["received_fraction"] < 1.0
-    # every node accounted the shared medium: all samples of the run went over it
-    assert all(a["netem"]["medium"]["samples"] > 0 for a in agents)
+    # one shared medium for the whole run: every sample of every node went over it
+    assert sm["network"]["medium"]["samples"] == sm["network"]["relay"]["offered"] > 0
 
 
 def test_a_failing_process_stops_all_of_them(tmp_path):
@@ -159,7 +158,8 @@ def launched_run(parent: int, timeout_s: float) -> tuple[int, str]:
 
 def wait_progress(domain: int, run_id: str, steps: int, timeout_s: float) -> int:
     """Join the run on DDS as an observer and wait until the simulator announced ``steps`` steps."""
-    from netem.dds import Node, Roster
+    from netem.dds import Node
+    from netem.topology import Roster
 
     with Node("observer", 0, Roster(2), domain_id=domain, run_id=run_id) as node:
         end = time.monotonic() + timeout_s

@@ -72,7 +72,8 @@ def test_the_idl_compiles_to_the_expected_fields():
 PUBLISHER = textwrap.dedent("""
     import sys, time
     import numpy as np
-    from netem.dds import AgentTransport, Roster, SimTransport
+    from netem.dds import AgentTransport, SimTransport
+    from netem.topology import Roster
     from netem.messages import Candidate, Input, Pose
     domain, run_id = int(sys.argv[1]), sys.argv[2]
     roster = Roster(2, 0)
@@ -83,9 +84,9 @@ PUBLISHER = textwrap.dedent("""
         time.sleep(0.01)
     u = np.arange(40, dtype=float) / 100.0
     for i in range(30):  # live: one every 20 ms until the client has had enough
-        ag.publish_candidate(Candidate(sender=1, k=i, p=i % 3, codec=1, model=0x5EED, code=(u + i).tobytes()))
-        ag.publish_input(Input(robot=1, k=i, v=0.1 * i, omega=-0.01 * i, cost=1.5))
-        sim.publish_pose(Pose(robot=0, k=i, x=1.0 + i, y=-2.0, theta=0.5))
+        ag.send("candidate", Candidate(sender=1, k=i, p=i % 3, codec=1, model=0x5EED, code=(u + i).tobytes()))
+        ag.send("input", Input(robot=1, k=i, v=0.1 * i, omega=-0.01 * i, cost=1.5))
+        sim.send("pose", Pose(robot=0, k=i, x=1.0 + i, y=-2.0, theta=0.5))
         time.sleep(0.02)
     ag.flush(3.0); sim.flush(3.0)
     ag.close(); sim.close()

@@ -1,5 +1,6 @@
 """The DDS transport: generated configuration, handshake, stop, and the accuracy of the
-emulated delay, bandwidth and loss measured with our own traffic across processes on loopback.
+emulated delay, bandwidth and loss measured with our own traffic across processes on loopback
+(sender process -> medium relay process -> receiver, as in an emulated DDS run).
 
 Each DDS test leases its own domain id (and its own partition).
 """
@@ -77,7 +78,8 @@ def domain(request):
 @pytest.mark.dds
 @pytest.mark.parametrize("domain", [31], indirect=True)
 def test_handshake_timeout_names_what_is_missing(domain):
-    from netem.dds import AgentTransport, HandshakeTimeout, Roster
+    from netem.dds import AgentTransport, HandshakeTimeout
+    from netem.topology import Roster
 
     with AgentTransport(0, Roster(2, 1), domain_id=domain, run_id="t31") as tr:
         with pytest.raises(HandshakeTimeout, match=r"pose reader <- simulator matched 0 of 1"):
@@ -87,8 +89,9 @@ def test_handshake_timeout_names_what_is_missing(domain):
 @pytest.mark.dds
 @pytest.mark.parametrize("domain", [32], indirect=True)
 def test_handshake_then_stop_interrupts_a_wait(domain):
-    from netem.dds import AgentTransport, Roster, RunStopped, SimTransport
+    from netem.dds import AgentTransport, RunStopped, SimTransport
     from netem.messages import CommandKind, ReadyState
+    from netem.topology import Roster
 
     roster = Roster(2, 0)
     sim = SimTransport(roster, domain_id=domain, run_id="t32")
@@ -101,11 +104,11 @@ def test_handshake_then_stop_interrupts_a_wait(domain):
         for a in agents:
             a.announce(ReadyState.READY)
         assert sim.wait_ready([("agent", 0), ("agent", 1)], 5.0) < 5.0
-        assert stranger._cand.reader.get_subscription_matched_status().current_count == 0
+        assert stranger.inputs["candidate"].reader.get_subscription_matched_status().current_count == 0
         t0 = time.monotonic()
         sim.command(CommandKind.STOP, 7, "done")
         with pytest.raises(RunStopped, match="done"):
-            agents[1].poll_candidates(5.0)
+            agents[1].receive("candidate", 5.0)
         assert time.monotonic() - t0 < 2.0
     finally:
         for node in [sim, stranger] + agents:
@@ -116,10 +119,11 @@ def test_handshake_then_stop_interrupts_a_wait(domain):
 
 SENDER = textwrap.dedent("""
     import struct, sys, time
-    from netem.dds import AgentTransport, Roster
+    from netem.dds import AgentTransport
     from netem.messages import Candidate
+    from netem.topology import Roster
     domain, run_id, rate_hz, count = int(sys.argv[1]), sys.argv[2], float(sys.argv[3]), int(sys.argv[4])
-    tr = AgentTransport(0, Roster(2, 0), domain_id=domain, run_id=run_id)
+    tr = AgentTransport(0, Roster(2, 0), domain_id=domain, run_id=run_id, relayed=True)
     w = tr._writers["candidate"]
     end = time.monotonic() + 10
     while w.get_publication_matched_status().current_count < 1 and time.monotonic() < end:
@@ -131,19 +135,39 @@ SENDER = textwrap.dedent("""
             pass
         t_next += 1.0 / rate_hz
         code = struct.pack("<q", time.time_ns()) + bytes(312)  # send time inside the payload
-        tr.publish_candidate(Candidate(sender=0, k=i, p=0, codec=1, model=0, code=code))
+        tr.send("candidate", Candidate(sender=0, k=i, p=0, codec=1, model=0, code=code))
     tr.flush(5.0)
-    tr.sleep(0.5)
     tr.close()
+""")
+
+RELAY = textwrap.dedent("""
+    import json, sys
+    from netem.relay import MediumRelay
+    from netem.settings import NetworkProfile
+    from netem.topology import Roster
+    domain, run_id, profile = int(sys.argv[1]), sys.argv[2], NetworkProfile.model_validate_json(sys.argv[3])
+    relay = MediumRelay(Roster(2, 0), profile, 11, 0.25, domain_id=domain, run_id=run_id)
+    error = relay.serve(60.0)  # until the test's STOP, then drain
+    print(json.dumps({"error": error, **relay.stats()}), flush=True)
+    relay.flush(5.0)
+    relay.close()
 """)
 
 
 def receive_from_sender(profile: NetworkProfile, domain: int, rate_hz: float, count: int, wait_s: float):
-    """Run the sender in its own process; returns (one-way latencies s, receive times s, receiver stats)."""
-    from netem.dds import AgentTransport, Roster
+    """Sender and medium relay in processes of their own; returns (one-way latencies s, receive times s,
+    the relay's network counts)."""
+    import json
+
+    from netem.dds import AgentTransport, LauncherNode
+    from netem.messages import CommandKind
+    from netem.topology import Roster
 
     run_id = f"acc{domain}"
-    rx = AgentTransport(1, Roster(2, 0), profile=profile, seed=11, domain_id=domain, run_id=run_id)
+    rx = AgentTransport(1, Roster(2, 0), domain_id=domain, run_id=run_id, relayed=True)
+    stopper = LauncherNode(Roster(2, 0), domain_id=domain, run_id=run_id)
+    relay = subprocess.Popen([sys.executable, "-c", RELAY, str(domain), run_id, profile.model_dump_json()],
+                             stdout=subprocess.PIPE, text=True)
     proc = subprocess.Popen([sys.executable, "-c", SENDER, str(domain), run_id, str(rate_hz), str(count)])
     lat, times = [], []
     try:
@@ -153,17 +177,21 @@ def receive_from_sender(profile: NetworkProfile, domain: int, rate_hz: float, co
         while time.monotonic() < end and len(times) < count:
             if proc.poll() is not None and time.monotonic() - last > 1.0:
                 break
-            for m in rx.poll_candidates(0.1):
+            for m in rx.receive("candidate", 0.1):
                 t = time.time_ns()
                 lat.append((t - struct.unpack("<q", bytes(m.code[:8]))[0]) * 1e-9)
                 times.append(t * 1e-9)
                 last = time.monotonic()
-        stats = rx.netem_stats()
     finally:
         proc.wait(20)
+        stopper.command(CommandKind.STOP, -1, "test done")
+        out, _ = relay.communicate(timeout=30)
+        stopper.close()
         rx.close()
-    assert proc.returncode == 0
-    return np.array(lat), np.array(times), stats
+    assert proc.returncode == 0 and relay.returncode == 0
+    stats = json.loads(out.strip().splitlines()[-1])
+    assert stats["error"] is None
+    return np.array(lat), np.array(times), stats["topics"]
 
 
 @pytest.mark.dds

@@ -15,10 +15,11 @@ from pydantic import ValidationError
 
 from cosim.config import ConfigError, validate_scenario
 from netem.dds_types import to_idl
-from netem.delivery import DeliveryQueue
-from netem.links import FRAGMENT_BYTES, Link, Medium, NodeEmulator, Server, derive_seed, packets_of, wire_bytes
+from netem.links import FRAGMENT_BYTES, Link, Medium, Server, derive_seed, packets_of, wire_bytes
 from netem.messages import Candidate, Input, Pose
+from netem.network import Network
 from netem.settings import NetworkProfile, SharedMedium
+from netem.topology import Roster
 from netem.wire import payload_size
 from tests.conftest import ROOT, scenario_doc
 
@@ -114,17 +115,6 @@ def test_links_stay_fifo_unless_reorder():
     assert any(b < a for a, b in zip(t, t[1:]))
 
 
-def test_delivery_queue_orders_by_delivery_then_send_time():
-    q = DeliveryQueue()
-    q.push(2.0, 1.0, "late")
-    q.push(1.0, 0.5, "b")
-    q.push(1.0, 0.2, "a")  # same delivery time, sent earlier: first
-    assert q.next_time() == 1.0
-    assert q.pop_due(0.9) == []
-    assert q.pop_due(1.5) == ["a", "b"]
-    assert q.pop_due(5.0) == ["late"] and len(q) == 0
-
-
 # -- capacity -----------------------------------------------------------------------------------------
 def test_bandwidth_cap_spaces_packets_by_their_airtime():
     rate_kbps, wire = 400.0, 480
@@ -164,41 +154,86 @@ def test_shared_medium_unicast_copies_and_saturation():
     med = Medium(sm, None)
     wire = 500
     air = wire * 8 / 1e6 + 100e-6
-    slot = med.occupy(0.0, wire, receivers=3)
-    assert [slot(r) for r in range(3)] == pytest.approx([air, 2 * air, 3 * air])
+    first, spacing = med.occupy(0.0, wire, receivers=3)
+    assert [first + r * spacing for r in range(3)] == pytest.approx([air, 2 * air, 3 * air])
     # the next sender waits for all three copies
-    assert med.occupy(0.0, wire, receivers=1)(0) == pytest.approx(4 * air)
+    assert med.occupy(0.0, wire, receivers=1)[0] == pytest.approx(4 * air)
     multi = Medium(SharedMedium(capacity_kbps=1000.0, multicast=True), None)
-    s = multi.occupy(0.0, wire, receivers=3)
-    assert s(0) == s(2) == pytest.approx(wire * 8 / 1e6)
+    first, spacing = multi.occupy(0.0, wire, receivers=3)
+    assert spacing == 0.0 and first == pytest.approx(wire * 8 / 1e6)
 
 
-def test_shared_medium_is_shared_between_senders():
-    """Two senders offering 60 % of the capacity each: the medium carries exactly its capacity."""
+def sample(src: int, k: int = 0, n: int = 352):
+    """A candidate of robot ``src`` whose serialized size is ``n`` bytes."""
+    return Candidate(sender=src, k=k, p=0, codec=1, model=0, code=bytes(n - 32))
+
+
+def all_deliveries(net: Network) -> list:
+    out = []
+    while (nxt := net.next_time()) is not None:
+        out += net.run_until(nxt)
+    return out
+
+
+def test_the_shared_medium_is_one_picture_for_every_sender_and_receiver():
+    """Two senders offering 60 % of the capacity each, one copy per receiver: the medium carries exactly
+    its capacity, one transmission at a time, whoever sends and whoever receives."""
     pr = profile(shared_medium={"capacity_kbps": 100.0})
-    topo = lambda topic, src: ["agent2"]  # noqa: E731 - both send to one receiver
-    em = NodeEmulator(pr, 0, "agent2", topology=topo)
-    wire_payload = 500 - 116
+    net = Network(pr, 0, Roster(3, 0), dt=0.25)
+    payload = 500 - 116
     air = 500 * 8 / 1e5
-    period = air / 0.6
-    times = []
+    period = 2 * air / 0.6  # each sample goes out twice (to the two other agents)
     for i in range(300):
-        for src in ("agent0", "agent1"):
-            times.append(em.receive("candidate", src, i * period, wire_payload))
-    times = np.array(times)
-    assert np.all(np.diff(np.sort(times)) >= air - 1e-9)  # one transmission at a time
-    thr = (len(times) - 1) * 500 * 8 / (times.max() - times.min())
-    assert thr == pytest.approx(1e5, rel=0.01)
-    # a node that only overhears still sees the medium busy
-    em2 = NodeEmulator(pr, 0, "agent2", topology=topo)
-    em2.overhear("candidate", "agent0", 0.0, wire_payload)
-    assert em2.receive("candidate", "agent1", 0.0, wire_payload) == pytest.approx(2 * air)
+        for src in (0, 1):
+            net.send(i * period, "candidate", f"agent{src}", sample(src, n=payload), payload)
+    got = all_deliveries(net)
+    times = np.array(sorted(d.t for d in got))
+    assert len(got) == 1200 and np.all(np.diff(times) >= air - 1e-9)
+    assert (len(times) - 1) * 500 * 8 / (times[-1] - times[0]) == pytest.approx(1e5, rel=0.01)
+    st = net.stats()
+    assert st["medium"]["samples"] == 600 and st["topics"]["candidate"]["delivered"] == 1200
 
 
-def test_topics_outside_the_profile_pass_through():
-    em = NodeEmulator(profile(delay_ms=50.0, topics=["candidate"]), 0, "agent0")
-    assert em.receive("pose", "sim", 1.0, 40) == 1.0
-    assert em.receive("candidate", "agent1", 1.0, 364) == pytest.approx(1.05)
+def test_deliveries_come_out_in_time_order_and_topics_outside_the_profile_pass_through():
+    net = Network(profile(delay_ms=50.0, topics=["candidate"]), 0, Roster(2, 0), dt=0.25)
+    net.send(1.0, "candidate", "agent1", sample(1), 352)
+    net.send(1.0, "pose", "sim", Pose(robot=0, k=4, x=0.0, y=0.0, theta=0.0), 40)
+    assert net.next_time() == 1.0
+    first = net.run_until(2.0)
+    assert [(d.topic, d.dst, d.t) for d in first] == [("pose", "agent0", 1.0), ("pose", "agent1", 1.0)]
+    assert net.run_until(1.04) == []  # not yet
+    late = net.run_until(2.0)
+    assert [(d.dst, d.t) for d in late] == [("agent0", pytest.approx(1.05))]
+
+
+def test_per_link_overrides_and_event_windows_in_simulated_time():
+    """links: robot 1's links are slow; events: robot 2 is cut off from 50 s to 60 s of simulated time,
+    whatever the clock reads (a lock-step run goes faster than real time)."""
+    pr = profile(delay_ms=1.0, links=[{"robot": 1, "delay_ms": 30.0}],
+                 events=[{"start_s": 50, "end_s": 60, "robot": 2, "outage": True},
+                         {"start_s": 10, "end_s": 20, "sender": 0, "receiver": 1, "delay_ms": 100}])
+    net = Network(pr, 0, Roster(3, 0), dt=0.25)
+    delays = {}
+    for k in range(0, 400):  # steps 0..399: simulated 0..99.75 s; the clock runs 10x faster
+        net.send(k * 0.025, "candidate", "agent0", sample(0, k), 352)
+    for d in all_deliveries(net):
+        delays.setdefault(d.dst, []).append((d.msg.k, d.t - d.t_send))
+    got2 = {k for k, _ in delays["agent2"]}
+    assert got2 == set(range(400)) - set(range(200, 240))  # steps of 50 s ≤ t < 60 s lost
+    slow = dict(delays["agent1"])
+    assert slow[10] == pytest.approx(0.030) and slow[40] == pytest.approx(0.100)
+    assert slow[120] == pytest.approx(0.030)  # (just after the window the link is FIFO: it drains first)
+    assert dict(delays["agent2"])[0] == pytest.approx(0.001)
+    assert net.stats()["nodes"]["agent2"]["candidate"]["outage"] == 40
+
+
+def test_events_and_links_refuse_nonsense():
+    with pytest.raises(ValueError, match="end_s"):
+        profile(events=[{"start_s": 5, "end_s": 5, "outage": True}])
+    with pytest.raises(ValueError, match="changes something"):
+        profile(events=[{"start_s": 0, "end_s": 5, "robot": 1}])
+    with pytest.raises(ValueError, match="either robot or sender/receiver"):
+        profile(links=[{"robot": 1, "sender": 0, "delay_ms": 1}])
 
 
 def test_seed_streams_are_distinct():

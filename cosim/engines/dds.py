@@ -9,6 +9,7 @@
    as child processes (their own session, so a terminal Ctrl-C reaches only the
    launcher; they die with it if it is killed: PR_SET_PDEATHSIG), each logging to
    ``logs/<name>.log`` of the run directory;
+   (and ``dmpc medium`` when the network is emulated: the relay holding its model);
 4. supervises them: progress from the simulator's PROGRESS commands, readiness
    from the ready topic; if a child fails, the whole run times out, or Ctrl-C,
    it publishes STOP (everyone reports and exits), waits ``grace_s``, then
@@ -33,12 +34,13 @@ from pathlib import Path
 from typing import Callable, Optional
 
 from cosim.config import Scenario, dump_scenario
-from cosim.engines.roles import READY_TIMEOUT_S
+from cosim.engines.roles import READY_TIMEOUT_S, relayed
 from cosim.record import RunRecord
 from cosim.recorder import assemble_record, samples_file
-from netem.dds import AGENT, RECORDER, SIM, LauncherNode, Roster, clock
+from netem.dds import LauncherNode, clock
 from netem.ddsconfig import DdsNetwork, DomainLease
 from netem.messages import CommandKind, ReadyState
+from netem.topology import AGENT, MEDIUM, RECORDER, SIM, Roster, node_name
 
 Progress = Callable[[int], None]
 _PR_SET_PDEATHSIG = 1
@@ -115,6 +117,9 @@ def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Opti
             t_launch = clock()
             children.append(_Child("recorder", cli + ["record", str(cfg), "--samples-dir", str(work / "samples")]
                                    + common, work / "logs" / "recorder.log", env))
+            if relayed(s):  # an emulated network: its one model lives in the medium relay
+                children.append(_Child("medium", cli + ["medium", str(cfg)] + common, work / "logs" / "medium.log",
+                                       env))
             for i in range(s.n):
                 children.append(_Child(f"agent{i}", cli + ["agent", str(cfg), "--robot", str(i)] + common,
                                        work / "logs" / f"agent{i}.log", env))
@@ -127,7 +132,8 @@ def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Opti
         finally:
             _stop_all(children)
             node.sleep(0.1)  # reports written just before a child exited
-            peers = [(SIM, 0)] + [(AGENT, i) for i in range(s.n)] + [(RECORDER, 0)]
+            peers = ([(SIM, 0)] + [(AGENT, i) for i in range(s.n)] + [(RECORDER, 0)]
+                     + ([(MEDIUM, 0)] if relayed(s) else []))
             seen = [node.peer_seen_at.get(p) for p in peers]
             ready_s = (max(seen) - t_launch) if all(x is not None for x in seen) else None
             reports = dict(node.reports)
@@ -149,7 +155,7 @@ def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Opti
         "input_misses": sim.get("input_misses"),
         "late_inputs": sim.get("late_inputs"),
         "pose_resends": sim.get("pose_resends"),
-        "sim_netem": sim.get("netem"),
+        "relayed": relayed(s),
     }
     rec.files = {name: work / "samples" / name for name in (samples_file(t) for t in ("pose", "candidate", "input"))
                  if (work / "samples" / name).exists()}
@@ -174,7 +180,7 @@ def _supervise(node: LauncherNode, children: list[_Child], s: Scenario, progress
         now = clock()
         if failure is None:
             bad = [ch for ch in children if codes[ch.name] not in (None, 0)]
-            failed_peers = [f"{r}{i if r != SIM else ''}: {rd.detail}" for (r, i), rd in node.peer_states.items()
+            failed_peers = [f"{node_name(r, i)}: {rd.detail}" for (r, i), rd in node.peer_states.items()
                             if rd.state == ReadyState.FAILED]
             if bad:
                 ch = bad[0]

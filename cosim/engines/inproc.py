@@ -1,17 +1,14 @@
-"""The in-process engine: all agents and the plant in one process, lock-step.
+"""The in-process engine: the agents' and the simulator's loops in one process, on one virtual clock.
 
-Per step k (docs/architecture.md, data flow): z(k) to every agent; p̄ iterations in which
-every agent proposes, the bus fans the candidates out and every agent's policy
-gathers its inbox; then every agent's applied input; the plant steps by δt.
-The agents are the same :class:`agents.agent.Agent` objects the DDS agent
-process runs, with the same policies, so both engines give the same numbers.
-
-Time: with a network profile, candidates travel through the emulated links on
-virtual clocks (:mod:`netem.bus`). Computing takes no virtual time; waiting for
-messages does. Step k starts at max(k·δt, the latest agent clock) — the
-simulator waits for every input, as in the paper's experiments — so
-``emulated_runtime_s`` in the summary exceeds T when waiting overran δt. Poses
-and inputs are delivered instantly (only candidates are emulated here).
+The loops are the very ones the DDS processes run (:class:`agents.process.AgentLoop`,
+:class:`cosim.sim_process.Simulator`), built by :mod:`cosim.wiring`; here a
+:class:`netem.bus.VirtualBus` drives them as a discrete-event simulation through
+the scenario's network (:class:`netem.network.Network`, the model the DDS
+engine's medium relay runs). Computing takes no virtual time; waiting for
+messages does, so the run's virtual duration (``emulated_runtime_s``) exceeds
+T when waiting overran δt (paper tables 3 and 4). With an ideal network every
+sample arrives the instant it is sent, and the engine reproduces the DDS engine's
+lossless lock-step run bit for bit.
 """
 
 from __future__ import annotations
@@ -19,14 +16,16 @@ from __future__ import annotations
 import time
 from typing import Callable, Optional
 
-from agents.policies import CommunicationTimeout, make_policy
 from agents.report import agent_report
 from cosim.config import Scenario
-from cosim.plants import PlantError, make_plant
+from cosim.plants import make_plant
 from cosim.record import RunRecord
-from cosim.wiring import initial_poses, make_agent
-from netem.bus import InMemoryBus
+from cosim.wiring import initial_poses, make_agent_loop, make_simulator
+from dmpc.errors import RunError
+from netem.bus import VirtualBus
 from netem.messages import Candidate
+from netem.network import Network
+from netem.topology import Roster
 
 Progress = Callable[[int], None]
 Tap = Callable[[Candidate], None]
@@ -36,62 +35,34 @@ def run_inproc(s: Scenario, progress: Optional[Progress] = None, tap: Optional[T
     """Run scenario ``s``; a failure or Ctrl-C ends it early with ``record.error`` set.
 
     ``progress(k)`` is called after each step; ``tap(msg)`` sees every candidate
-    message as published (the training-data recorder).
+    message as it is sent (the training-data recorder).
     """
-    n, c = s.n, s.controller
+    roster = Roster(s.n, recorders=0)
+    network = None if s.network.is_ideal else Network(s.network, s.seed, roster, s.controller.dt)
+    bus = VirtualBus(roster, network)
+    if tap is not None:
+        bus.taps.append(lambda topic, src, msg: tap(msg) if topic == "candidate" else None)
+    loops = [make_agent_loop(s, i, bus.clock) for i in range(s.n)]
+    plant = make_plant(s.plant, initial_poses(s), s.controller.dt)
+    sim = make_simulator(s, plant, bus.clock, on_step=progress)
+    for i, lp in enumerate(loops):
+        bus.spawn(f"agent{i}", lp.run())
+    bus.spawn("sim", sim.run())
     rec = RunRecord.empty(s)
-    agents = [make_agent(s, i) for i in range(n)]
-    policies = [make_policy(s.policy, c) for _ in range(n)]
-    waiting = s.policy.name == "wait" and s.network.can_lose
-    repeat_s = s.policy.resend_ms / 1000.0 if waiting else None
-    bus = InMemoryBus(s.network, s.seed, repeat_s, int(s.policy.max_wait_s / repeat_s) if waiting else 0)
-    endpoints = [bus.endpoint(i) for i in range(n)]
-    inboxes: list[dict] = [{} for _ in range(n)]
-    peers = [[j for j in range(n) if j != i] for i in range(n)]
-    rec.payload_bytes_per_message = agents[0].codec.payload_bytes
-    plant = make_plant(s.plant, initial_poses(s), c.dt)
     t0 = time.perf_counter()
     try:
-        z = plant.reset()
-        rec.poses[0] = z
-        for k in range(s.steps):
-            # the simulator steps once every input is in, and not before k·δt (virtual time)
-            t_step = max([k * c.dt] + [ep.now() for ep in endpoints])
-            for a, ep in zip(agents, endpoints):
-                ep.advance_to(t_step)
-                a.start_step(k, z)
-            for p in range(c.iterations):
-                msgs = [a.propose(p) for a in agents]
-                if tap:
-                    for m in msgs:
-                        tap(m)
-                for ep, m in zip(endpoints, msgs):
-                    ep.publish(m)
-                for i, a in enumerate(agents):
-                    ep = endpoints[i]
-                    policies[i].gather(k, p, peers[i], inboxes[i], ep,
-                                       resend=lambda ep=ep, m=msgs[i]: ep.publish(m), started=ep.now())
-                    a.receive(p, inboxes[i])
-            inputs = [a.finish_step() for a in agents]
-            rec.inputs[k] = [(m.v, m.omega) for m in inputs]
-            rec.costs[k] = [m.cost for m in inputs]
-            z = plant.step(k, rec.inputs[k])
-            rec.poses[k + 1] = z
-            rec.steps_done = k + 1
-            if progress:
-                progress(k + 1)
-    except (PlantError, CommunicationTimeout) as err:
+        bus.run("sim")
+    except RunError as err:  # a plant failure, a communication or pose timeout, a deadlock
         rec.error = f"{type(err).__name__}: {err}"
     except KeyboardInterrupt:
         rec.error = "interrupted"
     finally:
         plant.close()
         rec.wall_time_s = time.perf_counter() - t0
-    # virtual time the run would have taken with zero compute time (longer than T when
-    # waiting for messages made steps overrun δt; meaningful with a network profile)
-    rec.emulated_runtime_s = max([rec.steps_done * c.dt] + [ep.now() for ep in endpoints])
-    rec.agents = [agent_report(a, pol) for a, pol in zip(agents, policies)]
-    for report, ep in zip(rec.agents, endpoints):
-        report["resends"] += ep.repeats
+    res = sim.result
+    rec.poses, rec.inputs, rec.costs, rec.steps_done = res.poses, res.inputs, res.costs, res.steps_done
+    rec.emulated_runtime_s = res.end_time
+    rec.agents = [agent_report(lp.agent, lp.policy, lp.stats) for lp in loops]
+    rec.payload_bytes_per_message = loops[0].agent.codec.payload_bytes
+    rec.network = network.stats() if network is not None else None
     return rec
-

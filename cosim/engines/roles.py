@@ -24,6 +24,8 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Optional
 
+from dmpc.errors import DmpcError
+
 log = logging.getLogger(__name__)
 
 #: default bound on start-up (participant discovery and the ready handshake), s
@@ -70,18 +72,30 @@ def terminate_on_sigterm() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def run_sim_process(s, opts, network, input_timeout_s=None) -> int:
-    from cosim.plants import PlantError, make_plant
-    from cosim.sim_process import InputTimeout, Simulator
-    from cosim.wiring import initial_poses
-    from netem.dds import AGENT, RECORDER, DdsError, Roster, RunStopped, SimTransport
+def _failure(err: BaseException) -> tuple[str, int]:
+    """(reason, exit code) of what ended a process: every exception signs off as FAILED with its reason."""
+    if isinstance(err, KeyboardInterrupt):
+        return "interrupted", 130
+    if not isinstance(err, DmpcError):  # a bug: keep its traceback in the process log
+        log.error("unexpected failure", exc_info=err)
+    return f"{type(err).__name__}: {err}", 1
+
+
+def relayed(s) -> bool:
+    """Whether the run's data goes through the medium relay (an emulated network)."""
+    return not s.network.is_ideal
+
+
+def run_sim_process(s, opts: ProcessOptions, network, input_timeout_s: Optional[float] = None) -> int:
+    from cosim.plants import make_plant
+    from cosim.wiring import initial_poses, make_simulator
+    from netem.dds import SimTransport, drive
     from netem.messages import CommandKind, ReadyState
+    from netem.topology import AGENT, MEDIUM, RECORDER, Roster
 
     terminate_on_sigterm()
-    c, net = s.controller, s.network
     roster = Roster(s.n, opts.recorders)
-    tr = SimTransport(roster, profile=net, seed=s.seed, domain_id=opts.domain_id, run_id=opts.run_id,
-                      network=network)
+    tr = SimTransport(roster, domain_id=opts.domain_id, run_id=opts.run_id, network=network, relayed=relayed(s))
     last = [0.0]
 
     def on_step(k: int) -> None:
@@ -90,42 +104,29 @@ def run_sim_process(s, opts, network, input_timeout_s=None) -> int:
             last[0] = now
             tr.command(CommandKind.PROGRESS, k)
 
-    error = None
-    code = 0
-    ready = {}
-    sim = None
+    error, code, ready, sim = None, 0, {}, None
     try:
-        plant = make_plant(s.plant, initial_poses(s), c.dt)
-        sim = Simulator(plant, tr, n=s.n, steps=s.steps, dt=c.dt, pacing=s.pacing,
-                        input_timeout_s=input_timeout_s or c.iterations * s.policy.max_wait_s + 10.0,
-                        pose_resend_s=(s.policy.resend_ms / 1e3) if net.can_lose and "pose" in net.topics else None,
-                        on_step=on_step)
+        plant = make_plant(s.plant, initial_poses(s), s.controller.dt)
         try:
+            sim = make_simulator(s, plant, tr.now, input_timeout_s=input_timeout_s, on_step=on_step)
             ready["matched_s"] = tr.wait_matched(opts.ready_timeout_s)
             tr.announce(ReadyState.READY)
-            peers = [(AGENT, i) for i in range(s.n)] + [(RECORDER, i) for i in range(opts.recorders)]
+            peers = ([(AGENT, i) for i in range(s.n)] + [(RECORDER, i) for i in range(opts.recorders)]
+                     + ([(MEDIUM, 0)] if relayed(s) else []))
             ready["peers_ready_s"] = tr.wait_ready(peers, opts.ready_timeout_s)
             tr.command(CommandKind.START)
-            sim.run()
+            drive(sim.run(), tr)
         finally:
             plant.close()
-    except (DdsError, InputTimeout, PlantError, RunStopped) as err:
-        error, code = f"{type(err).__name__}: {err}", 1
-    except KeyboardInterrupt:
-        error, code = "interrupted", 130
+    except BaseException as err:  # noqa: BLE001 - every failure signs off with its reason
+        error, code = _failure(err)
     finally:
         report = sim.result.as_report() if sim is not None else {"steps_done": 0, "error": None}
         if error:
             report["error"] = error
-        report.update({
-            "pacing": s.pacing,
-            "cpu_s": time.process_time(),
-            "ready": ready,
-            "published": {"pose": tr.seq.get("pose", 0)},
-            "netem": tr.netem_stats(),
-            "host": socket.gethostname(),
-            "pid": os.getpid(),
-        })
+        report.update({"pacing": s.pacing, "cpu_s": time.process_time(), "ready": ready,
+                       "published": {"pose": tr.seq.get("pose", 0)}, "host": socket.gethostname(),
+                       "pid": os.getpid()})
         if sim is not None and sim.result.step_wall_s:
             report["step_ms_mean"] = 1e3 * sum(sim.result.step_wall_s) / len(sim.result.step_wall_s)
         try:
@@ -139,59 +140,42 @@ def run_sim_process(s, opts, network, input_timeout_s=None) -> int:
     return code
 
 
-def run_agent_process(s, robot: int, opts, network) -> int:
-    from agents.codecs import CodecError
-    from agents.policies import CommunicationTimeout, make_policy
-    from agents.process import AgentLoop, PoseTimeout
+def run_agent_process(s, robot: int, opts: ProcessOptions, network) -> int:
     from agents.report import agent_report
-    from cosim.wiring import make_agent
-    from netem.dds import AgentTransport, DdsError, Roster, RunStopped
+    from cosim.wiring import make_agent_loop
+    from netem.dds import AgentTransport, RunStopped, drive
     from netem.messages import ReadyState
+    from netem.topology import Roster
 
     terminate_on_sigterm()
     t_start = time.perf_counter()
-    agent = make_agent(s, robot)  # compiles/loads the cost before the handshake
-    policy = make_policy(s.policy, s.controller)
-    c, net = s.controller, s.network
-    tr = AgentTransport(robot, Roster(s.n, opts.recorders), profile=net, seed=s.seed,
-                        domain_id=opts.domain_id, run_id=opts.run_id, network=network)
-    per_step_bound = c.iterations * s.policy.max_wait_s + 10.0
-    loop = AgentLoop(agent, policy, tr, steps=s.steps, iterations=c.iterations,
-                     first_pose_timeout_s=opts.ready_timeout_s + per_step_bound, pose_timeout_s=per_step_bound,
-                     # while waiting for the next poses, re-send only what someone may be stuck on:
-                     # lock-step, the simulator waits for every input (realtime: it holds the last one);
-                     # with "wait", a peer waits for our last candidate (no-wait peers have deadlines)
-                     resend_s=(s.policy.resend_ms / 1e3) if net.can_lose else None,
-                     resend_input="input" in net.topics and s.pacing == "lockstep",
-                     resend_candidate="candidate" in net.topics and s.policy.name == "wait")
+    tr = AgentTransport(robot, Roster(s.n, opts.recorders), domain_id=opts.domain_id, run_id=opts.run_id,
+                        network=network, relayed=relayed(s))
+    loop = make_agent_loop(s, robot, tr.now, start_bound_s=opts.ready_timeout_s)  # compiles/loads the cost
     error = stopped = None
     code = 0
     ready_s = None
     try:
         ready_s = tr.wait_matched(opts.ready_timeout_s)
         tr.announce(ReadyState.READY)
-        loop.run()
-        cmd = loop.linger(tr.wait_stop, per_step_bound)
-        stopped = cmd.reason if cmd is not None else None
-        if cmd is None:
-            log.warning("agent %d: no STOP within %g s after the last step", robot, per_step_bound)
+        drive(loop.run(), tr)
+        stopped = loop.stopped
+        if stopped is None:
+            log.warning("agent %d: no STOP within %g s after the last step", robot, loop.linger_s)
     except RunStopped as err:
         stopped = str(err)
-    except (DdsError, PoseTimeout, CommunicationTimeout, CodecError) as err:
-        error, code = f"{type(err).__name__}: {err}", 1
-    except KeyboardInterrupt:
-        error, code = "interrupted", 130
+    except BaseException as err:  # noqa: BLE001 - every failure signs off with its reason
+        error, code = _failure(err)
     finally:
-        report = agent_report(agent, policy, loop.stats)
+        report = agent_report(loop.agent, loop.policy, loop.stats)
         report.update({
             "error": error,
             "stopped": stopped,
             "ready_s": ready_s,
             "process_wall_time_s": time.perf_counter() - t_start,
             "cpu_s": time.process_time(),
-            "payload_bytes": agent.codec.payload_bytes,
+            "payload_bytes": loop.agent.codec.payload_bytes,
             "published": {t: n for t, n in tr.seq.items() if t in ("candidate", "input")},
-            "netem": tr.netem_stats(),
             "host": socket.gethostname(),
             "pid": os.getpid(),
         })
@@ -205,11 +189,43 @@ def run_agent_process(s, robot: int, opts, network) -> int:
     return code
 
 
+def run_medium_process(s, opts: ProcessOptions, network) -> int:
+    """The medium relay of an emulated network (:mod:`netem.relay`)."""
+    from netem.messages import ReadyState
+    from netem.relay import MediumRelay
+    from netem.topology import Roster
+
+    terminate_on_sigterm()
+    relay = MediumRelay(Roster(s.n, opts.recorders), s.network, s.seed, s.controller.dt,
+                        domain_id=opts.domain_id, run_id=opts.run_id, network=network)
+    error, code = None, 0
+    t0 = time.perf_counter()
+    try:
+        relay.wait_matched(opts.ready_timeout_s)
+        relay.announce(ReadyState.READY)
+        error = relay.serve(opts.ready_timeout_s + opts.run_timeout(s.duration_s))
+        code = 1 if error else 0
+    except BaseException as err:  # noqa: BLE001 - every failure signs off with its reason
+        error, code = _failure(err)
+    finally:
+        try:
+            relay.report({"network": relay.stats(), "error": error, "host": socket.gethostname(),
+                          "pid": os.getpid(), "wall_time_s": time.perf_counter() - t0,
+                          "cpu_s": time.process_time()})
+            relay.sign_off(error)
+        finally:
+            relay.close()
+    if error:
+        print(f"dmpc medium: {error}", flush=True)
+    return code
+
+
 def run_recorder_process(s, opts, network, ident: int = 0, out: Path | None = None,
                          samples_dir: Path | None = None, force: bool = False) -> int:
     from cosim.recorder import Recording, assemble_record
-    from netem.dds import AGENT, SIM, DdsError, RecorderTap, Roster, RunStopped, clock
+    from netem.dds import RecorderTap, RunStopped, clock
     from netem.messages import ReadyState
+    from netem.topology import AGENT, MEDIUM, SIM, Roster
 
     terminate_on_sigterm()
     if samples_dir is not None:
@@ -220,8 +236,8 @@ def run_recorder_process(s, opts, network, ident: int = 0, out: Path | None = No
         work = Path(tempfile.mkdtemp(prefix=f"{out.name}.samples-", dir=out.parent))
     recording = Recording(work)
     tap = RecorderTap(Roster(s.n, max(1, opts.recorders)), ident, domain_id=opts.domain_id,
-                      run_id=opts.run_id, network=network, on_sample=recording.add)
-    expected = [(SIM, 0)] + [(AGENT, i) for i in range(s.n)]
+                      run_id=opts.run_id, network=network, relayed=relayed(s), on_sample=recording.add)
+    expected = [(SIM, 0)] + [(AGENT, i) for i in range(s.n)] + ([(MEDIUM, 0)] if relayed(s) else [])
     error = None
     code = 0
     t0 = clock()
@@ -244,10 +260,8 @@ def run_recorder_process(s, opts, network, ident: int = 0, out: Path | None = No
         missing = [f"{r} {i}" for r, i in expected if (r, i) not in tap.reports]
         if missing and error is None:
             error, code = f"no final report from {', '.join(missing)}", 1
-    except DdsError as err:
-        error, code = f"{type(err).__name__}: {err}", 1
-    except KeyboardInterrupt:
-        error, code = "interrupted", 130
+    except BaseException as err:  # noqa: BLE001 - every failure signs off with its reason
+        error, code = _failure(err)
     finally:
         files = recording.close()
         summary = recording.summary(tap.reports)

@@ -64,8 +64,10 @@ def _doc(base: dict, codec: str, iterations: int, policy: str, network: dict) ->
 
 
 def _medium(capacity_kbps: float) -> dict:
+    """A shared medium of the given capacity for the candidates (poses and inputs on a link of their own:
+    the sweep isolates what the candidates' size does)."""
     return {"name": f"medium_{capacity_kbps:g}kbps", "delay_ms": 2.0, "queue_packets": 100,
-            "mac_overhead_bytes": 38,
+            "mac_overhead_bytes": 38, "topics": ["candidate"],
             "shared_medium": {"capacity_kbps": capacity_kbps, "airtime_overhead_us": 100.0}}
 
 

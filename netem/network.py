@@ -1,0 +1,139 @@
+"""The emulated network of one run: one picture of every link and of the shared medium, for every node.
+
+Both engines drive the same :class:`Network`: the in-process engine from its
+virtual-time scheduler (:class:`netem.bus.VirtualBus`), the DDS engine from the
+medium relay process (:mod:`netem.relay`) on the wall clock, which every data
+sample passes through. A sender's sample is offered once (:meth:`Network.send`)
+with its send time; the network decides, per receiver, whether and when it
+arrives, and hands the deliveries out in time order (:meth:`Network.run_until`).
+It never reads a clock.
+
+Per sample, in this order (the link models are :mod:`netem.links`):
+
+1. capacity: the shared medium (one FIFO server that every transmission of every
+   node occupies; unicast: one copy per receiver, multicast: one for all) or each
+   link's own bandwidth;
+2. per link: event windows (an outage drops everything), loss, delay and jitter,
+   with the profile's per-link overrides (``links:``) applied.
+
+Which topics are emulated is the profile's ``topics``; a sample of another topic
+arrives at once. Receivers are the roster's topology (:mod:`netem.topology`);
+the recorder is an observer outside the network.
+"""
+
+from __future__ import annotations
+
+import heapq
+import itertools
+from dataclasses import dataclass
+from typing import Any, Optional
+
+from netem.links import Link, LinkStats, Medium, wire_bytes
+from netem.settings import NetworkProfile
+from netem.topology import Roster
+
+
+@dataclass(slots=True)
+class Delivery:
+    """One sample arriving at one node."""
+
+    t: float  # arrival time at ``dst``
+    dst: str
+    topic: str
+    msg: Any
+    t_send: float
+
+
+class Network:
+    """The links and the medium of one run (``profile`` for every data topic it lists)."""
+
+    def __init__(self, profile: NetworkProfile, seed: int, roster: Roster, dt: float):
+        """``dt``: the sampling time δt; a sample of step k is at simulated time k·δt, which is what the
+        event windows of the profile are in (whatever the clock: virtual, or the wall clock of a
+        lock-step DDS run that goes faster than real time)."""
+        self.profile, self.seed, self.roster, self.dt = profile, seed, roster, dt
+        self.applies = frozenset(profile.topics)
+        self.medium = (Medium(profile.shared_medium, profile.queue_packets)
+                       if profile.shared_medium is not None else None)
+        self._links: dict[tuple[str, str, str], Link] = {}
+        self._routes: dict[tuple[str, str], list[tuple[str, Link]]] = {}  # (topic, src) -> [(dst, link)]
+        self._heap: list[tuple[float, int, str, str, Any, float]] = []  # (t, order, dst, topic, item, t_send)
+        self._order = itertools.count()
+        self._mac = profile.mac_overhead_bytes
+        self._wire: dict[int, int] = {}  # payload bytes -> on-wire bytes
+
+    def link(self, topic: str, src: str, dst: str) -> Link:
+        key = (topic, src, dst)
+        ln = self._links.get(key)
+        if ln is None:
+            ln = self._links[key] = Link(self.profile, self.seed, topic, src, dst)
+        return ln
+
+    def _route(self, topic: str, src: str) -> list[tuple[str, Link]]:
+        route = self._routes.get((topic, src))
+        if route is None:
+            route = self._routes[(topic, src)] = [(dst, self.link(topic, src, dst))
+                                                  for dst in self.roster.topology(topic, src)]
+        return route
+
+    def send(self, t: float, topic: str, src: str, msg: Any, payload_bytes: int, item: Any = None) -> None:
+        """Offer one sample of ``topic`` from node ``src`` at time ``t`` to every receiver of the topology.
+
+        ``msg`` is the message (its step ``k`` places it in simulated time); what is delivered is
+        ``item`` (default: ``msg``; the relay passes the sample's bytes).
+        """
+        route = self._route(topic, src)
+        heap, order, item = self._heap, self._order, msg if item is None else item
+        if topic not in self.applies:
+            for dst, _ in route:
+                heapq.heappush(heap, (t, next(order), dst, topic, item, t))
+            return
+        t_sim = msg.k * self.dt
+        wire = self._wire.get(payload_bytes)
+        if wire is None:
+            wire = self._wire[payload_bytes] = wire_bytes(payload_bytes, True, self._mac)
+        medium = self.medium
+        if medium is not None:
+            first, spacing = medium.occupy(t, wire, len(route))
+            if first is None:  # the sender's queue for the medium was full
+                for _, ln in route:
+                    ln.stats.packets += 1
+                    ln.stats.wire_bytes += wire
+                    ln.stats.queue_dropped += 1
+                return
+        for rank, (dst, ln) in enumerate(route):
+            t_d = ln.transmit(t, wire, first + rank * spacing if medium is not None else None, t_sim)
+            if t_d is not None:
+                heapq.heappush(heap, (t_d, next(order), dst, topic, item, t))
+
+    def next_time(self) -> Optional[float]:
+        """When the next known delivery happens (None: none pending)."""
+        return self._heap[0][0] if self._heap else None
+
+    def run_until(self, t: float) -> list[Delivery]:
+        """The deliveries of the earliest instant ≤ ``t`` (all of them, in order), or [] if none."""
+        heap = self._heap
+        if not heap or heap[0][0] > t:
+            return []
+        first = heap[0][0]
+        out = []
+        while heap and heap[0][0] == first:
+            t_d, _, dst, topic, item, t_send = heapq.heappop(heap)
+            out.append(Delivery(t_d, dst, topic, item, t_send))
+        return out
+
+    def stats(self) -> dict[str, Any]:
+        """Per receiving node and topic: totals over the links into it; and the medium's counts."""
+        per: dict[str, dict[str, LinkStats]] = {}
+        for (topic, _src, dst), ln in sorted(self._links.items()):
+            per.setdefault(dst, {}).setdefault(topic, LinkStats()).add(ln.stats)
+        out: dict[str, Any] = {"nodes": {n: {t: st.as_dict() for t, st in topics.items()}
+                                         for n, topics in per.items()}}
+        totals: dict[str, LinkStats] = {}
+        for topics in per.values():
+            for topic, st in topics.items():
+                totals.setdefault(topic, LinkStats()).add(st)
+        out["topics"] = {t: st.as_dict() for t, st in totals.items()}
+        if self.medium is not None:
+            out["medium"] = {"samples": self.medium.samples, "dropped": self.medium.dropped}
+        return out
