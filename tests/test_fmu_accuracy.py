@@ -118,6 +118,17 @@ def test_fmu_matches_an_independent_integration_over_200_s(built, inputs, refere
     assert np.abs(poses[-1] - poses[0]).min() > 1e-3
 
 
+@pytest.mark.parametrize("model", ["Unicycle", "DiffDriveRobot"])
+def test_fmi2_and_fmi3_builds_give_the_same_trajectories_bit_for_bit(built, inputs, model):
+    """One core integrates in both builds, so the two adapters must hand it the same calls:
+    same inputs, same communication points, same start values, same initialisation."""
+    poses2, steps2 = run(fmu_path(model, 2), inputs)
+    poses3, steps3 = run(fmu_path(model, 3), inputs)
+    np.testing.assert_array_equal(poses2, poses3)
+    np.testing.assert_array_equal(steps2, steps3)
+    assert np.abs(poses2[-1] - poses2[0]).min() > 1e-3  # not trivially equal: the robots moved
+
+
 @pytest.mark.parametrize("fmi", [2, 3])
 def test_kinematic_fmu_agrees_with_the_exact_unicycle_oracle(built, inputs, fmi):
     poses, _ = run(fmu_path("Unicycle", fmi), inputs)
@@ -155,9 +166,9 @@ def test_communication_points_are_k_dt_not_an_accumulated_sum(built, fmi):
     with FmuPlant(FmuPlantSettings(fmu=str(fmu_path("Unicycle", fmi))), Z0, dt) as plant:
         plant.reset()
         seen = []
-        for inst in plant._instances[:1]:
-            name, fn = inst.do_step
-            inst.do_step = (name, lambda t, fn=fn: (seen.append(t), fn(t))[1])
+        inst = plant._instances[0]
+        do_step = inst.do_step
+        inst.do_step = lambda t: (seen.append(t), do_step(t))[1]
         for k in range(steps):
             plant.step(k, np.zeros((len(Z0), 2)))
         t_fmu = plant.values("time")
