@@ -254,8 +254,8 @@ class FmuPlant:
         either. So every instance is tried in turn and each failure is logged with the
         chokepoint's FmuCallError message: a refused terminate as a warning (the instance
         is freed all the same), a failed freeInstance / FreeLibrary as an error (that
-        instance's binary stays loaded). An instance whose last call returned Error or
-        Fatal is freed without terminate, which FMI does not allow then.
+        instance's binary stays loaded). An instance that returned Error or Fatal since
+        its last reset is freed without terminate, which FMI does not allow then.
         """
         for inst in self._instances:
             if not inst.alive:
