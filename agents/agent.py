@@ -13,17 +13,15 @@ them in a loop around a transport. Per time step::
 
 from __future__ import annotations
 
-import logging
 from dataclasses import dataclass
 from typing import Mapping, Optional
 
 import numpy as np
 
-from agents.codecs import Codec, CodecError
+from agents.codecs import Codec
+from agents.gate import Gate
 from agents.optimizer import DistributedOptimizer
 from netem.messages import Candidate, Input
-
-log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -36,7 +34,6 @@ class MessageStats:
     newer: int = 0  # ... a newer one was used instead (the awaited one was skipped)
     stale: int = 0  # ... an older, not yet used one was used
     missing: int = 0  # ... nothing new: the step of that peer was taken as zero
-    rejected: int = 0  # messages refused (wrong codec, malformed)
 
     @property
     def received_fraction(self) -> float:
@@ -50,6 +47,7 @@ class Agent:
         self.opt = optimizer
         self.codec = codec
         self.i, self.n = optimizer.i, optimizer.n
+        self.gate = Gate(self.i, self.n, codec, optimizer.lower, optimizer.upper, optimizer.settings.iterations)
         self.k = -1
         self.stats = MessageStats()
         # newest candidate of each peer taken this step: (iteration p, decoded u_j)
@@ -69,12 +67,15 @@ class Agent:
         return Candidate(sender=self.i, k=self.k, p=p, codec=self.codec.wire_id,
                          model=self.codec.fingerprint, code=self.codec.pack(self._own))
 
+    def admit(self, msgs) -> list[Candidate]:
+        """The received candidates that pass this agent's gate (:mod:`agents.gate`); the rest counted."""
+        return self.gate.admit(msgs, self.k)
+
     def receive(self, p: int, inbox: Mapping[int, Candidate]) -> None:
-        """Finish iteration p with the newest message per peer (the policy chose them).
+        """Finish iteration p with the newest admitted message per peer (the policy chose them).
 
         A message newer than the awaited (k, p) is used (paper section 5.3); an
-        older one is used if it has not been used yet; a malformed message or a
-        foreign codec id is refused and counted, never fatal.
+        older one is used if it has not been used yet.
         """
         candidates: dict[int, Optional[np.ndarray]] = {self.i: self._own}
         for j in range(self.n):
@@ -87,14 +88,10 @@ class Agent:
     def _take(self, j: int, p: int, msg: Optional[Candidate]) -> Optional[np.ndarray]:
         prev = self._used.get(j)
         fresh = msg is not None and msg.k == self.k and (prev is None or msg.p > prev[0])
+        if fresh and not self.gate.admitted(msg) and not self.gate.admit([msg], self.k):
+            fresh = False  # handed in without passing the gate, and it does not pass it
         if fresh:
-            try:
-                prev = self._used[j] = (msg.p, self.codec.unpack(msg.codec, msg.model, bytes(msg.code)))
-            except CodecError as err:
-                fresh = False
-                self.stats.rejected += 1
-                log.error("agent %d: refused candidate from %d (k=%d, p=%d): %s",
-                          self.i, j, msg.k, msg.p, err)
+            prev = self._used[j] = (msg.p, self.gate.trajectory(msg))
         if prev is None or (prev[0] < p and not fresh):
             self.stats.missing += 1
             return None

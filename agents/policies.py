@@ -26,7 +26,7 @@ order: the ``dds`` engine then reproduces ``inproc`` bit for bit.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Iterable, Union
+from typing import Callable, Iterable, Union
 
 from agents.settings import ControllerSettings, PolicySettings
 from dmpc.errors import RunError
@@ -46,6 +46,12 @@ class PolicyStats:
 
 
 Inbox = dict[int, Candidate]
+#: the agent's gate: which of the arrived samples may enter (agents.gate.Gate)
+Admit = Callable[[list], list]
+
+
+def _all(msgs: list) -> list:
+    return msgs
 
 
 class _Gathering:
@@ -104,8 +110,8 @@ class WaitPolicy(_Gathering):
         self.stats = PolicyStats()
 
     def gather(self, k: int, p: int, peers: list[int], inbox: Inbox, now: Clock, own: Candidate,
-               started: float) -> Loop:
-        """Fill ``inbox`` for (k, p), re-sending ``own`` every R ms meanwhile."""
+               started: float, admit: Admit = _all) -> Loop:
+        """Fill ``inbox`` for (k, p) with what ``admit`` lets in, re-sending ``own`` every R ms meanwhile."""
         self._prune(k, p)
         t = now()
         give_up, next_resend = t + self.max_wait_s, t + self.resend_s
@@ -119,7 +125,7 @@ class WaitPolicy(_Gathering):
                 yield Send("candidate", own)
                 self.stats.resends += 1
                 next_resend = t + self.resend_s
-            self._take_in((yield Receive("candidate", max(0.0, min(next_resend, give_up) - t))), k, p)
+            self._take_in(admit((yield Receive("candidate", max(0.0, min(next_resend, give_up) - t)))), k, p)
             t = now()
         self._select(peers, inbox, k, p)
 
@@ -135,8 +141,8 @@ class NoWaitPolicy(_Gathering):
         self.stats = PolicyStats()
 
     def gather(self, k: int, p: int, peers: list[int], inbox: Inbox, now: Clock, own: Candidate,
-               started: float) -> Loop:
-        """Fill ``inbox`` for (k, p) with what arrives before ``started`` + the deadline."""
+               started: float, admit: Admit = _all) -> Loop:
+        """Fill ``inbox`` for (k, p) with what ``admit`` lets in before ``started`` + the deadline."""
         self._prune(k, p)
         deadline = started + self.deadline_s
         done = self._ready(peers, inbox, k, p)
@@ -144,7 +150,7 @@ class NoWaitPolicy(_Gathering):
             t = now()
             if t >= deadline:
                 break
-            self._take_in((yield Receive("candidate", deadline - t)), k, p)
+            self._take_in(admit((yield Receive("candidate", deadline - t))), k, p)
             done = self._ready(peers, inbox, k, p)
         if not done:
             self.stats.deadline_misses += 1

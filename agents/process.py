@@ -53,6 +53,7 @@ class LoopStats:
     input_resends: int = 0
     candidate_resends: int = 0  # the last candidate of a step, re-sent while waiting for poses
     pose_wait_s: float = 0.0  # time spent waiting for poses (includes the others' computation)
+    rejected_poses: dict = field(default_factory=dict)  # reason -> count: unknown_robot, non_finite, conflict
     wall_time_s: float = 0.0  # the host's time the loop took (not the driver's clock)
     round_s: list[float] = field(default_factory=list)  # per iteration: publish -> inbox complete/deadline
 
@@ -101,7 +102,7 @@ class AgentLoop:
             started = now()
             msg = a.propose(p)
             yield Send("candidate", msg)
-            yield from pol.gather(k, p, self.peers, self.inbox, now, msg, started)
+            yield from pol.gather(k, p, self.peers, self.inbox, now, msg, started, a.admit)
             self.stats.round_s.append(now() - started)
             a.receive(p, self.inbox)
         self._last_candidate = msg
@@ -120,8 +121,7 @@ class AgentLoop:
         wait = 0.0
         while True:
             for pose in (yield Receive("pose", wait)):
-                if pose.k >= k and 0 <= pose.robot < n:
-                    self._poses.setdefault(pose.k, {})[pose.robot] = pose
+                self._take_pose(pose, k)
             full = [kk for kk, got in self._poses.items() if len(got) == n]
             if full:
                 kk = max(full)
@@ -141,6 +141,21 @@ class AgentLoop:
                 resend = min(2 * resend, 4 * self.resend_s)  # back off: the others may just be busy
                 next_resend = t + resend
             wait = max(0.0, min(t0 + bound, next_resend) - t)
+
+    def _take_pose(self, pose: Pose, k: int) -> None:
+        """Keep a pose of step ≥ k; refuse (and count) what no simulator of the run sends."""
+        reason = None
+        if type(pose) is not Pose or not 0 <= pose.robot < self.agent.n:
+            reason = "unknown_robot"
+        elif not all(np.isfinite((pose.x, pose.y, pose.theta))):
+            reason = "non_finite"
+        elif pose.k >= k:
+            step = self._poses.setdefault(pose.k, {})
+            first = step.setdefault(pose.robot, pose)
+            if (first.x, first.y, first.theta) != (pose.x, pose.y, pose.theta):
+                reason = "conflict"  # two publishers of the same pose: a stranger on the domain
+        if reason is not None:
+            self.stats.rejected_poses[reason] = self.stats.rejected_poses.get(reason, 0) + 1
 
     def _resend_last(self) -> Loop:
         """Re-send what someone may still be waiting for: the own last input and candidate."""

@@ -28,7 +28,9 @@ class AgentReport(TypedDict, total=False):
     newer_used: int  # ... a newer one of the same step was used instead (paper 5.3)
     stale_used: int  # ... an older, not yet used one was used
     missing: int  # ... nothing new: that peer's step was taken as zero
-    rejected: int  # messages refused (foreign codec or model, malformed code)
+    rejected: int  # samples the gate refused (agents.gate), all reasons
+    rejected_by: dict  # reason -> count (malformed, unknown_sender, implausible_step, replay, codec, ...)
+    duplicates: int  # identical copies of an admitted candidate (re-sends)
     resends: int  # re-sends of the own candidate while waiting (wait policy)
     deadline_misses: int  # iterations that ended without every awaited message (no-wait)
     late_discarded: int  # samples of an earlier step that arrived after it ended
@@ -40,6 +42,7 @@ class AgentReport(TypedDict, total=False):
     input_resends: int
     candidate_resends: int
     pose_wait_s: float
+    rejected_poses: dict  # reason -> count
     wall_time_s: float
     round_ms_mean: float  # per iteration: publish -> inbox complete or deadline
     round_ms_p50: float
@@ -66,7 +69,8 @@ def agent_report(agent: Agent, policy: Policy, loop_stats: Optional[object] = No
     out = AgentReport(
         robot=agent.i, sent=m.sent, expected=m.expected, received=m.received,
         received_fraction=m.received_fraction, newer_used=m.newer, stale_used=m.stale, missing=m.missing,
-        rejected=m.rejected, resends=ps.resends, deadline_misses=ps.deadline_misses, late_discarded=ps.late,
+        rejected=sum(agent.gate.rejected.values()), rejected_by=dict(agent.gate.rejected),
+        duplicates=agent.gate.duplicates, resends=ps.resends, deadline_misses=ps.deadline_misses, late_discarded=ps.late,
         armijo_failures=o.armijo_failures, eliminations=o.eliminations,
     )
     if loop_stats is not None:
@@ -78,7 +82,8 @@ def _loop_fields(st) -> AgentReport:
     r = np.array(st.round_s) if st.round_s else np.zeros(1)
     return AgentReport(
         steps_run=st.steps, skipped_steps=st.skipped_steps, input_resends=st.input_resends,
-        candidate_resends=st.candidate_resends, pose_wait_s=st.pose_wait_s, wall_time_s=st.wall_time_s,
+        candidate_resends=st.candidate_resends, pose_wait_s=st.pose_wait_s,
+        rejected_poses=dict(st.rejected_poses), wall_time_s=st.wall_time_s,
         round_ms_mean=float(1e3 * r.mean()), round_ms_p50=float(1e3 * np.percentile(r, 50)),
         round_ms_p95=float(1e3 * np.percentile(r, 95)),
     )

@@ -38,6 +38,7 @@ class RunRecord:
     payload_bytes_per_message: int = 0
     emulated_runtime_s: Optional[float] = None  # inproc: virtual time the run took
     network: Optional[dict[str, Any]] = None  # the emulated network's counts (netem.network.Network.stats)
+    rejected_inputs: dict[str, int] = field(default_factory=dict)  # the simulator's refused inputs by reason
     dds: Optional[dict[str, Any]] = None  # dds engine: how the processes ran
     recorder: Optional[dict[str, Any]] = None  # dds engine: the recorder's capture check
     files: dict[str, Path] = field(default_factory=dict)  # run-directory name -> file/dir to move in
@@ -51,7 +52,7 @@ class RunRecord:
     @property
     def complete(self) -> bool:
         """Every step ran, nothing failed, and every pose and cost stayed finite."""
-        return self.error is None and self.steps_done == self.scenario.steps and self.nonfinite_step() is None
+        return self.failure() is None
 
     def nonfinite_step(self) -> Optional[int]:
         """The first step whose poses or agent 0's cost are not finite (a diverged run), if any."""
@@ -60,14 +61,28 @@ class RunRecord:
         bad[:kk] |= ~np.isfinite(self.costs[:kk, 0])
         return int(np.argmax(bad)) if bad.any() else None
 
+    def integrity(self) -> dict[str, Any]:
+        """What was refused at the boundaries (the agents' gates, the simulator), and the conflicts:
+        a second, different copy of a sample only a stranger publishing on the run's topics explains."""
+        rejected: dict[str, int] = {}
+        for counts in [a.get("rejected_by", {}) for a in self.agents] + [a.get("rejected_poses", {})
+                                                                           for a in self.agents] + [self.rejected_inputs]:
+            for reason, n in counts.items():
+                rejected[reason] = rejected.get(reason, 0) + n
+        return {"rejected": rejected, "conflicts": rejected.get("conflict", 0)}
+
     def failure(self) -> Optional[str]:
         """Why the run is not complete (None if it is)."""
         k = self.nonfinite_step()
-        diverged = f"the run diverged: non-finite pose or cost at step {k}" if k is not None else None
-        if self.error and diverged:
-            return f"{self.error}; {diverged}"
-        if self.error or diverged:
-            return self.error or diverged
+        problems = [self.error] if self.error else []
+        if k is not None:
+            problems.append(f"the run diverged: non-finite pose or cost at step {k}")
+        conflicts = self.integrity()["conflicts"]
+        if conflicts:
+            problems.append(f"{conflicts} samples conflict with ones already received: someone else publishes "
+                            "on the run's topics, so the result cannot be trusted")
+        if problems:
+            return "; ".join(problems)
         if self.steps_done != self.scenario.steps:
             return f"stopped after {self.steps_done} of {self.scenario.steps} steps"
         return None

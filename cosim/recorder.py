@@ -33,6 +33,7 @@ _COMMON = [
     ("payload_bytes", pa.int32(), lambda m, i, s, r: s),
     ("seq", pa.int64(), lambda m, i, s, r: m.seq),
     ("k", pa.int32(), lambda m, i, s, r: m.k),
+    ("writer", pa.uint64(), lambda m, i, s, r: i.publication_handle),  # the DDS writer that sent it
 ]
 COLUMNS = {
     "pose": _COMMON + [
@@ -76,16 +77,18 @@ class Recording:
         self.batch_rows = batch_rows
         self._cols = {t: {name: [] for name, _, _ in cols} for t, cols in COLUMNS.items()}
         self._writers: dict[str, pq.ParquetWriter] = {}
-        self.received: dict[str, dict[tuple[str, int], int]] = {t: defaultdict(int) for t in COLUMNS}
-        self._seqs: dict[str, dict[tuple[str, int], set]] = {t: defaultdict(set) for t in COLUMNS}
+        # per topic, sender and DDS writer: samples and their sequence numbers
+        self._counts: dict[str, dict[tuple[tuple[str, int], int], int]] = {t: defaultdict(int) for t in COLUMNS}
+        self._seqs: dict[str, dict[tuple[tuple[str, int], int], set]] = {t: defaultdict(set) for t in COLUMNS}
+        self._genuine: dict[str, dict[tuple[str, int], Optional[int]]] = {}
 
     def add(self, topic: str, msg: Any, info: Any, size: int, recv_ns: int) -> None:
         cols = self._cols[topic]
         for name, _, get in COLUMNS[topic]:
             cols[name].append(get(msg, info, size, recv_ns))
-        sender = SENDER[topic](msg)
-        self.received[topic][sender] += 1
-        self._seqs[topic][sender].add(msg.seq)
+        key = (SENDER[topic](msg), info.publication_handle)
+        self._counts[topic][key] += 1
+        self._seqs[topic][key].add(msg.seq)
         if len(cols["k"]) >= self.batch_rows:
             self._flush(topic)
 
@@ -111,26 +114,85 @@ class Recording:
             out[samples_file(topic)] = self.out_dir / samples_file(topic)
         return out
 
+    def _writers_of(self, topic: str) -> dict[tuple[str, int], dict[int, int]]:
+        """sender -> {writer handle: samples}."""
+        out: dict[tuple[str, int], dict[int, int]] = defaultdict(dict)
+        for (sender, writer), n in self._counts[topic].items():
+            out[sender][writer] = n
+        return out
+
+    def genuine_writers(self, reports: dict[tuple[str, int], dict]) -> dict[str, dict[tuple[str, int], int]]:
+        """Per topic and sender of the run (a process that reported), the DDS writer that is the sender's
+        own: the one whose samples number what the sender reports it published (else the one with the
+        most). Every other writer, and every sample of a sender that is not a process of the run, is a
+        stranger's."""
+        out: dict[str, dict[tuple[str, int], int]] = {}
+        for topic in COLUMNS:
+            per = out[topic] = {}
+            for sender, writers in self._writers_of(topic).items():
+                if sender not in reports:
+                    continue
+                published = reports.get(sender, {}).get("published", {}).get(topic)
+                match = [w for w, n in writers.items() if n == published]
+                per[sender] = match[0] if match else max(writers, key=writers.get)
+        return out
+
     def summary(self, reports: dict[tuple[str, int], dict]) -> dict:
-        """Per topic and sender: received, published (the sender's count), gaps; and ``missed``."""
-        out: dict[str, Any] = {"topics": {}, "missed": []}
+        """Per topic and sender: received (from its own writer), published (the sender's count), gaps,
+        and samples from other writers (``foreign``: a stranger's); ``missed`` lists the shortfalls."""
+        out: dict[str, Any] = {"topics": {}, "missed": [], "foreign_samples": 0}
+        genuine = self.genuine_writers(reports)
         for topic in COLUMNS:
             per: dict[str, dict] = {}
-            senders = set(self.received[topic])
-            senders |= {key for key, rep in reports.items() if topic in rep.get("published", {})}
+            writers = self._writers_of(topic)
+            senders = set(writers) | {key for key, rep in reports.items() if topic in rep.get("published", {})}
             for key in sorted(senders):
-                got = self.received[topic].get(key, 0)
-                seqs = self._seqs[topic].get(key, set())
+                own = genuine[topic].get(key)
+                got = writers.get(key, {}).get(own, 0)
+                foreign = sum(n for w, n in writers.get(key, {}).items() if w != own)
+                seqs = self._seqs[topic].get((key, own), set())
                 published = reports.get(key, {}).get("published", {}).get(topic)
                 gaps = (max(seqs) + 1 - len(seqs)) if seqs else 0
-                entry = {"received": got, "published": published, "seq_gaps": gaps}
+                entry = {"received": got, "published": published, "seq_gaps": gaps, "foreign": foreign}
                 per[f"{key[0]}{key[1] if key[0] != 'sim' else ''}"] = entry
-                short = (published is not None and got < published) or gaps > 0
-                if short:
+                out["foreign_samples"] += foreign
+                if (published is not None and got < published) or gaps > 0:
                     out["missed"].append({"topic": topic, "sender": f"{key[0]} {key[1]}", **entry})
             out["topics"][topic] = per
         out["complete_capture"] = not out["missed"]
         return out
+
+    def separate_foreign(self, files: dict[str, Path], reports: dict[tuple[str, int], dict]) -> dict[str, Path]:
+        """Move every stranger's sample out of the sample files into ``samples_foreign_<topic>.parquet``,
+        so the recorded run holds only what its own processes sent; returns the files now written."""
+        genuine = self.genuine_writers(reports)
+        out = dict(files)
+        for topic in COLUMNS:
+            path = files.get(samples_file(topic))
+            if path is None or not path.is_file():
+                continue
+            table = pq.read_table(path)
+            keep = _genuine_mask(table, topic, genuine[topic])
+            if keep.all():
+                continue
+            foreign_path = self.out_dir / f"samples_foreign_{topic}.parquet"
+            pq.write_table(table.filter(pa.array(~keep)), foreign_path)
+            pq.write_table(table.filter(pa.array(keep)), path)
+            out[foreign_path.name] = foreign_path
+        return out
+
+
+def _genuine_mask(table: pa.Table, topic: str, genuine: dict[tuple[str, int], int]) -> np.ndarray:
+    """Rows of a sample table sent by each sender's own writer."""
+    writers = table.column("writer").to_numpy()
+    if topic == "pose":
+        own = genuine.get(("sim", 0))
+        return writers == own
+    ids = table.column("sender" if topic == "candidate" else "robot").to_numpy()
+    keep = np.zeros(len(ids), dtype=bool)
+    for (_, i), w in genuine.items():
+        keep |= (ids == i) & (writers == w)
+    return keep
 
 
 def assemble_record(s, reports: dict[tuple[str, int], dict], error: Optional[str] = None):
@@ -152,6 +214,7 @@ def assemble_record(s, reports: dict[tuple[str, int], dict], error: Optional[str
             rec.poses[0] = np.array(sim["poses"][0], dtype=float)
         rec.steps_done = kk
         rec.wall_time_s = float(sim.get("wall_time_s", 0.0))
+        rec.rejected_inputs = dict(sim.get("rejected_inputs", {}))
         if sim.get("error"):
             errors.append(f"simulator: {sim['error']}")
     agents = []

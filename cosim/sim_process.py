@@ -55,6 +55,7 @@ class SimResult:
     input_misses: int = 0  # realtime: (step, robot) pairs that held the previous input
     late_inputs: int = 0  # inputs of an earlier step that arrived after it was simulated
     pose_resends: int = 0
+    rejected_inputs: dict = field(default_factory=dict)  # reason -> count (unknown_robot, non_finite, ...)
     end_time: float = 0.0  # the driver's clock when the last step was done (the run's runtime on inproc)
     step_wall_s: list[float] = field(default_factory=list)
 
@@ -73,6 +74,7 @@ class SimResult:
             "input_misses": self.input_misses,
             "late_inputs": self.late_inputs,
             "pose_resends": self.pose_resends,
+            "rejected_inputs": dict(self.rejected_inputs),
             "poses": self.poses[: kk + 1].tolist(),
             "inputs": self.inputs[:kk].tolist(),
             "costs": self.costs[:kk].tolist(),
@@ -84,8 +86,12 @@ class Simulator:
 
     def __init__(self, plant: Plant, now: Clock, *, n: int, steps: int, dt: float,
                  pacing: Pacing, input_timeout_s: float,
-                 pose_resend_s: Optional[float] = None, on_step: Optional[Callable[[int], None]] = None):
+                 pose_resend_s: Optional[float] = None, on_step: Optional[Callable[[int], None]] = None,
+                 input_bounds: Optional[tuple[np.ndarray, np.ndarray]] = None):
+        """``input_bounds``: (lower, upper) of (v, ω); an input outside them, or not finite, or of an
+        unknown robot, is refused and counted (no controller of the run can have sent it)."""
         self.plant, self.now = plant, now
+        self.input_bounds = input_bounds
         self.n, self.steps, self.dt, self.pacing = n, steps, dt, pacing
         self.input_timeout_s, self.pose_resend_s = input_timeout_s, pose_resend_s
         self.on_step = on_step
@@ -130,6 +136,22 @@ class Simulator:
         finally:
             res.wall_time_s = time.perf_counter() - t_wall
 
+    def _refuse(self, m: Input, k: int) -> Optional[str]:
+        """Why an input cannot be one of the run's controllers' (None: it can)."""
+        if type(m) is not Input:
+            return "malformed"
+        if not 0 <= m.robot < self.n:
+            return "unknown_robot"
+        if m.k > k:
+            return "implausible_step"
+        if not (np.isfinite(m.v) and np.isfinite(m.omega)):
+            return "non_finite"
+        if self.input_bounds is not None:
+            lo, hi = self.input_bounds
+            if not (lo[0] - 1e-9 <= m.v <= hi[0] + 1e-9 and lo[1] - 1e-9 <= m.omega <= hi[1] + 1e-9):
+                return "out_of_bounds"
+        return None
+
     def _hold(self, k: int, until: float) -> Loop:
         """Let the clock reach ``until`` (the step's δt), discarding inputs of step k and before."""
         while (t := self.now()) < until:
@@ -153,8 +175,13 @@ class Simulator:
                     return got
                 next_resend, wait = float("inf"), max(0.0, deadline - t)  # hold the tick
             for m in (yield Receive("input", wait)):
-                if m.k == k and 0 <= m.robot < n:
-                    got.setdefault(m.robot, m)
+                reason = self._refuse(m, k)
+                if reason is not None:
+                    res.rejected_inputs[reason] = res.rejected_inputs.get(reason, 0) + 1
+                elif m.k == k:
+                    first = got.setdefault(m.robot, m)
+                    if (first.v, first.omega) != (m.v, m.omega):
+                        res.rejected_inputs["conflict"] = res.rejected_inputs.get("conflict", 0) + 1
                 elif m.k < k:
                     res.late_inputs += 1
             t = self.now()

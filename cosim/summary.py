@@ -47,6 +47,7 @@ class RunSummary(TypedDict):
     agents: list[AgentReport]
     emulated_runtime_s: Optional[float]  # inproc: the virtual time the run took (> T when waiting overran δt)
     network: Optional[dict[str, Any]]  # the emulated network: per node and topic, packets, losses, latency
+    integrity: dict[str, Any]  # samples refused at the boundaries by reason, and conflicting copies
     dds: Optional[dict[str, Any]]  # dds engine: domain, run id, pacing, start-up time, exit codes, simulator counts
     recorder: Optional[dict[str, Any]]  # dds engine: what the recorder captured against what was published
 
@@ -82,6 +83,7 @@ def summarise(rec: "RunRecord") -> RunSummary:
         agents=list(rec.agents),
         emulated_runtime_s=rec.emulated_runtime_s,
         network=rec.network,
+        integrity=rec.integrity(),
         dds=rec.dds,
         recorder=rec.recorder,
     )

@@ -68,8 +68,9 @@ def make_agent_loop(s: Scenario, i: int, now: Clock, start_bound_s: float = 0.0)
 def make_simulator(s: Scenario, plant: Plant, now: Clock, input_timeout_s: Optional[float] = None,
                    on_step: Optional[Callable[[int], None]] = None) -> Simulator:
     """The simulator loop of a scenario over ``plant``."""
-    net = s.network
+    net, b = s.network, s.controller.bounds
+    bounds = (np.array([b.v[0], b.omega[0]]), np.array([b.v[1], b.omega[1]]))
     return Simulator(plant, now, n=s.n, steps=s.steps, dt=s.controller.dt, pacing=s.pacing,
                      input_timeout_s=input_timeout_s or step_bound_s(s),
                      pose_resend_s=(s.policy.resend_ms / 1e3) if net.can_lose and "pose" in net.topics else None,
-                     on_step=on_step)
+                     on_step=on_step, input_bounds=bounds)

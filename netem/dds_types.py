@@ -133,9 +133,11 @@ def from_idl(sample: IdlStruct) -> Any:
 # -- QoS ---------------------------------------------------------------------------------------
 #: a reliable write blocks at most this long when the receiver's buffers are full
 MAX_BLOCKING = duration(milliseconds=200)
-#: per-key history of data readers. ≥ 2 (measured: KeepLast(1) loses round r to round r+1
-#: before it is read); 8 also absorbs a burst of wait-policy re-sends of one agent.
-DATA_DEPTH = 8
+#: samples a data reader may hold before it pushes back on the writers (flow control). Readers keep
+#: every sample until the process takes it (KeepAll): with KeepLast a burst on one key -- re-sends,
+#: or a stranger's flood under a real sender's id (measured) -- evicted a real round before it was
+#: read, and a reliable reader does not ask for an evicted sample again.
+READER_SAMPLES = 20_000
 #: per-key history of data writers: how many newer samples may be written before an
 #: unacknowledged one is evicted. A reliable reader repairs a sample only while it is in the
 #: writer's history; with 8, a recorder starved of CPU for ~8 lock-step steps (~0.2 s on a
@@ -151,7 +153,8 @@ DATA_QOS = Qos(
 DATA_READER_QOS = Qos(
     Policy.Reliability.Reliable(MAX_BLOCKING),
     Policy.Durability.Volatile,
-    Policy.History.KeepLast(DATA_DEPTH),
+    Policy.History.KeepAll,
+    Policy.ResourceLimits(max_samples=READER_SAMPLES, max_instances=-1, max_samples_per_instance=-1),
     Policy.IgnoreLocal.Participant,
 )
 #: the recorder must see every sample: KeepAll on its readers (history is not request/offered,

@@ -166,9 +166,9 @@ def test_agent_counts_a_foreign_codec_as_rejected(paper_exact, ae_file):
     for a in agents:
         a.start_step(0, z)
     m0, m1 = agents[0].propose(0), agents[1].propose(0)
-    agents[0].receive(0, {1: m1})
-    agents[1].receive(0, {0: m0})
-    assert agents[0].stats.rejected == 1 and agents[1].stats.rejected == 1
+    assert agents[0].admit([m1]) == [] and agents[1].admit([m0]) == []
+    agents[0].receive(0, {})
+    assert agents[0].gate.rejected == {"codec": 1} and agents[1].gate.rejected == {"codec": 1}
     assert agents[0].stats.missing == 1
 
 

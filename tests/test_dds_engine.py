@@ -198,7 +198,7 @@ def test_process_commands_run_on_their_own(tmp_path):
     cfg.write_text(dump_scenario(s))
     ref = run_inproc(s)
     out = tmp_path / "run"
-    with DomainLease(41) as lease:
+    with DomainLease() as lease:
         common = ["--domain", str(lease.domain_id), "--run-id", "manual41", "--ready-timeout", "20"]
         cli = [sys.executable, "-m", "cosim.cli"]
         procs = [subprocess.Popen(cli + ["record", str(cfg), "--out", str(out)] + common)]

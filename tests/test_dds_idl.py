@@ -109,7 +109,7 @@ def test_an_outside_client_decodes_live_candidates():
     from netem.ddsconfig import DomainLease  # only to keep the domain id to ourselves
 
     types = compile_idl(IDL.read_text())
-    with DomainLease(36) as lease:
+    with DomainLease() as lease:
         d = lease.domain_id
         run_id = "idl36"
         dom = Domain(d, CLIENT_XML)

@@ -54,11 +54,11 @@ def test_invalid_network_settings_are_refused(kwargs, match):
 def test_domain_ids_and_leases():
     with pytest.raises(DdsConfigError, match="233"):
         check_domain_id(233)
-    with DomainLease(97) as lease:
-        assert lease.domain_id == 97
+    with DomainLease() as any_free:
+        taken = any_free.domain_id
         with pytest.raises(DdsConfigError, match="in use"):
-            DomainLease(97)
-    DomainLease(97).release()  # free again
+            DomainLease(taken)
+    DomainLease(taken).release()  # free again
     a, b = DomainLease(), DomainLease()
     assert a.domain_id != b.domain_id and 100 <= a.domain_id <= 229
     a.release(), b.release()
@@ -68,15 +68,14 @@ def test_domain_ids_and_leases():
 
 
 @pytest.fixture
-def domain(request):
-    """A leased domain id per test (ids given by the ``domain_id`` marker-free param)."""
-    lease = DomainLease(request.param)
+def domain():
+    """A domain id of its own per test: any free one on this host (another test session may run beside)."""
+    lease = DomainLease()
     yield lease.domain_id
     lease.release()
 
 
 @pytest.mark.dds
-@pytest.mark.parametrize("domain", [31], indirect=True)
 def test_handshake_timeout_names_what_is_missing(domain):
     from netem.dds import AgentTransport, HandshakeTimeout
     from netem.topology import Roster
@@ -87,7 +86,6 @@ def test_handshake_timeout_names_what_is_missing(domain):
 
 
 @pytest.mark.dds
-@pytest.mark.parametrize("domain", [32], indirect=True)
 def test_handshake_then_stop_interrupts_a_wait(domain):
     from netem.dds import AgentTransport, RunStopped, SimTransport
     from netem.messages import CommandKind, ReadyState
@@ -191,11 +189,10 @@ def receive_from_sender(profile: NetworkProfile, domain: int, rate_hz: float, co
     assert proc.returncode == 0 and relay.returncode == 0
     stats = json.loads(out.strip().splitlines()[-1])
     assert stats["error"] is None
-    return np.array(lat), np.array(times), stats["topics"]
+    return np.array(lat), np.array(times), {**stats["topics"], "relay": stats["relay"]}
 
 
 @pytest.mark.dds
-@pytest.mark.parametrize("domain", [33], indirect=True)
 def test_emulated_delay_is_accurate(domain):
     """The emulation holds each sample 50 ms from its send time: never less, and no more than that
     plus the host's scheduling delay, which on a loaded host only ever adds. So the lower quartile
@@ -209,7 +206,6 @@ def test_emulated_delay_is_accurate(domain):
 
 
 @pytest.mark.dds
-@pytest.mark.parametrize("domain", [34], indirect=True)
 def test_emulated_bandwidth_cap_is_accurate(domain):
     """Offered 2.4x the cap: the receiver gets exactly the cap (on-wire bytes), and a full queue drops."""
     cap_kbps, count = 400.0, 240
@@ -218,14 +214,18 @@ def test_emulated_bandwidth_cap_is_accurate(domain):
     st = stats["candidate"]
     wire = wire_bytes(4 + 4 + 4 + 4 + (1 + 3) + 4 + 4 + 320 + 4)  # the CDR layout of this candidate
     assert st["wire_bytes"] == st["packets"] * wire
-    thr = (len(times) - 1) * wire * 8 / (times[-1] - times[0])
-    assert abs(thr - cap_kbps * 1e3) <= 0.05 * cap_kbps * 1e3, f"throughput {thr / 1e3:.1f} kbit/s"
+    span = times[-1] - times[0]
+    thr = (len(times) - 1) * wire * 8 / span
+    # the model spaces the deliveries exactly; what the receiver sees can differ only by how late the relay
+    # got to publish the first and last of them on a loaded host (its largest lag, which it reports)
+    slack = 0.02 + 2 * stats["relay"]["lag_max_ms"] * 1e-3 / span
+    assert abs(thr - cap_kbps * 1e3) <= slack * cap_kbps * 1e3, \
+        f"throughput {thr / 1e3:.1f} kbit/s, relay lag up to {stats['relay']['lag_max_ms']:.1f} ms"
     assert st["queue_dropped"] == count - len(times) > 0
     assert st["delivered"] == len(times)
 
 
 @pytest.mark.dds
-@pytest.mark.parametrize("domain", [35], indirect=True)
 def test_emulated_loss_on_dds_matches_the_profile(domain):
     prof = NetworkProfile(name="l", loss={"model": "bernoulli", "rate": 0.2})
     n = 600

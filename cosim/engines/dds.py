@@ -36,7 +36,7 @@ from typing import Callable, Optional
 from cosim.config import Scenario, dump_scenario
 from cosim.engines.roles import READY_TIMEOUT_S, relayed
 from cosim.record import RunRecord
-from cosim.recorder import assemble_record, samples_file
+from cosim.recorder import assemble_record
 from netem.dds import LauncherNode, clock
 from netem.ddsconfig import DdsNetwork, DomainLease
 from netem.messages import CommandKind, ReadyState
@@ -157,8 +157,7 @@ def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Opti
         "pose_resends": sim.get("pose_resends"),
         "relayed": relayed(s),
     }
-    rec.files = {name: work / "samples" / name for name in (samples_file(t) for t in ("pose", "candidate", "input"))
-                 if (work / "samples" / name).exists()}
+    rec.files = {p.name: p for p in sorted((work / "samples").glob("samples_*.parquet"))}
     rec.files["logs"] = work / "logs"
     return rec
 

@@ -62,6 +62,7 @@ def run_inproc(s: Scenario, progress: Optional[Progress] = None, tap: Optional[T
     res = sim.result
     rec.poses, rec.inputs, rec.costs, rec.steps_done = res.poses, res.inputs, res.costs, res.steps_done
     rec.emulated_runtime_s = res.end_time
+    rec.rejected_inputs = dict(res.rejected_inputs)
     rec.agents = [agent_report(lp.agent, lp.policy, lp.stats) for lp in loops]
     rec.payload_bytes_per_message = loops[0].agent.codec.payload_bytes
     rec.network = network.stats() if network is not None else None

@@ -265,6 +265,7 @@ def run_recorder_process(s, opts, network, ident: int = 0, out: Path | None = No
     finally:
         files = recording.close()
         summary = recording.summary(tap.reports)
+        files = recording.separate_foreign(files, tap.reports)  # a stranger's samples kept apart
         try:
             tap.report({"recorder": summary, "error": error, "files": sorted(files),
                         "host": socket.gethostname(), "pid": os.getpid(), "wall_time_s": clock() - t0, "cpu_s": time.process_time()})
