@@ -119,9 +119,16 @@ def _read_yaml(path: Path, what: str) -> Any:
     except UnicodeDecodeError as err:
         raise ConfigError(f"{what} {str(path)!r} is not a text file ({err.reason} at byte {err.start})") from None
     except yaml.YAMLError as err:
-        raise ConfigError(f"{what} {str(path)!r} is not valid YAML: {err}") from None
+        raise ConfigError(f"{what} {str(path)!r} is not valid YAML: {_yaml_problem(err)}") from None
     except OSError as err:
         raise ConfigError(f"{what} {str(path)!r} cannot be read: {err.strerror}") from None
+
+
+def _yaml_problem(err: yaml.YAMLError) -> str:
+    """One line: where and what (PyYAML's own message spans several lines with a drawing)."""
+    mark = getattr(err, "problem_mark", None)
+    where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark is not None else ""
+    return where + (getattr(err, "problem", None) or str(err).splitlines()[0])
 
 
 def network_mapping(value: str) -> dict:
@@ -173,8 +180,7 @@ def apply_overrides(doc: dict, overrides: list[str]) -> dict:
         try:
             value = yaml.safe_load(raw)
         except yaml.YAMLError as err:  # includes tags like !!python/object, which safe_load refuses
-            first = str(err).splitlines()[0]
-            raise ConfigError(f"--set {item!r}: the value is not plain YAML ({first})") from None
+            raise ConfigError(f"--set {item!r}: the value is not plain YAML ({_yaml_problem(err)})") from None
         try:
             _set_dotted(doc, dotted, value)
         except (ValueError, IndexError, TypeError, AttributeError) as err:

@@ -205,13 +205,19 @@ def assemble_record(s, reports: dict[tuple[str, int], dict], error: Optional[str
     if sim is None:
         errors.append("no report from the simulator")
     else:
-        kk = int(sim["steps_done"])
-        if kk:
-            rec.poses[: kk + 1] = np.array(sim["poses"], dtype=float).reshape(kk + 1, s.n, 3)
-            rec.inputs[:kk] = np.array(sim["inputs"], dtype=float).reshape(kk, s.n, 2)
-            rec.costs[:kk] = np.array(sim["costs"], dtype=float).reshape(kk, s.n)
-        elif sim.get("poses"):
-            rec.poses[0] = np.array(sim["poses"][0], dtype=float)
+        try:
+            kk = int(sim.get("steps_done", 0))
+            if not 0 <= kk <= s.steps:
+                raise ValueError(f"steps_done={kk} outside 0..{s.steps}")
+            if kk:
+                rec.poses[: kk + 1] = np.array(sim["poses"], dtype=float).reshape(kk + 1, s.n, 3)
+                rec.inputs[:kk] = np.array(sim["inputs"], dtype=float).reshape(kk, s.n, 2)
+                rec.costs[:kk] = np.array(sim["costs"], dtype=float).reshape(kk, s.n)
+            elif sim.get("poses"):
+                rec.poses[0] = np.array(sim["poses"][0], dtype=float)
+        except (KeyError, TypeError, ValueError) as err:  # a malformed report: the run's data is not in it
+            kk = 0
+            errors.append(f"the simulator's report is malformed ({err})")
         rec.steps_done = kk
         rec.wall_time_s = float(sim.get("wall_time_s", 0.0))
         rec.rejected_inputs = dict(sim.get("rejected_inputs", {}))

@@ -12,10 +12,24 @@ from cosim.record import RunRecord
 from cosim.rundir import write_run
 
 
+def preflight(s: Scenario) -> None:
+    """Everything a run needs that can be checked before it starts: the codec's model card (read and
+    checked against the scenario) and the plant FMU (found, and fitting the plant interface). A problem
+    raises an InvalidInput naming the file, so no run starts on it."""
+    from agents.codecs import make_codec
+    from cosim.plants.fmu import resolve as resolve_fmu
+    from cosim.plants.settings import FmuPlantSettings
+
+    make_codec(s.codec, s.controller.horizon, s.controller.bounds)
+    if isinstance(s.plant, FmuPlantSettings):
+        resolve_fmu(s.plant)
+
+
 def run_scenario(s: Scenario, out: Path, progress: bool = True, force: bool = False) -> tuple[RunRecord, Path]:
     """Run ``s`` and write ``out`` (checked first: see :mod:`cosim.outputs`); returns the record and
     the directory written."""
     check_directory(out, force)
+    preflight(s)
     from cosim.engines.dds import run_dds
     from cosim.engines.inproc import run_inproc
 

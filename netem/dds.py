@@ -151,6 +151,15 @@ def take_bytes(reader: DataReader, n: int = 256) -> list[tuple[bytes, Any]]:
     return [(data, info) for data, info in ret if info.valid_data]
 
 
+def _report_of(rp: Report) -> dict:
+    """A process's final report; a malformed one (not a JSON object) is kept as what it is, never fatal."""
+    try:
+        data = json.loads(rp.json)
+    except ValueError as err:
+        return {"error": f"malformed report from {node_name(rp.role, rp.id)}: {err}"}
+    return data if isinstance(data, dict) else {"error": f"malformed report from {node_name(rp.role, rp.id)}"}
+
+
 def take_control(reader: DataReader, n: int = 64) -> list[Any]:
     """Valid control samples (ready, command, report) as plain messages."""
     return [from_idl(s) for s in reader.take(n) if s.sample_info.valid_data]
@@ -312,7 +321,7 @@ class Node:
         if self._report_r is not None:
             for rp in take_control(self._report_r):
                 if not self.run_id or rp.run == self.run_id:
-                    self.reports[(rp.role, rp.id)] = json.loads(rp.json)
+                    self.reports[(rp.role, rp.id)] = _report_of(rp)
 
     def check(self) -> None:
         """Raise :class:`RunStopped` if the run was stopped or a peer failed."""
