@@ -42,6 +42,7 @@ class RunRecord:
     dds: Optional[dict[str, Any]] = None  # dds engine: how the processes ran
     recorder: Optional[dict[str, Any]] = None  # dds engine: the recorder's capture check
     files: dict[str, Path] = field(default_factory=dict)  # run-directory name -> file/dir to move in
+    scratch: Optional[Path] = None  # where an engine kept its working files (removed once written)
 
     @classmethod
     def empty(cls, s: Scenario) -> "RunRecord":

@@ -18,6 +18,7 @@ samples it did not all see, by count and by gaps in their sequence numbers.
 
 from __future__ import annotations
 
+import time
 from collections import defaultdict
 from pathlib import Path
 from typing import Any, Optional
@@ -68,15 +69,45 @@ def samples_file(topic: str) -> str:
     return f"samples_{topic}.parquet"
 
 
-class Recording:
-    """Columns of every topic in memory, flushed to one parquet file per topic in batches."""
+def _part_files(out_dir: Path, topic: str) -> list[Path]:
+    return sorted(Path(out_dir).glob(f"samples_{topic}.part-*.parquet"))
 
-    def __init__(self, out_dir: Path, batch_rows: int = 20000):
+
+def merge_parts(out_dir: Path) -> dict[str, Path]:
+    """Join each topic's part files into ``samples_<topic>.parquet`` (a recorder that was killed leaves
+    its parts: every one a whole file); returns file name -> path of the topic files written."""
+    out = {}
+    for topic in COLUMNS:
+        parts = _part_files(out_dir, topic)
+        target = Path(out_dir) / samples_file(topic)
+        if not parts:
+            if target.is_file():
+                out[target.name] = target
+            continue
+        table = pa.concat_tables([pq.read_table(p) for p in parts])
+        tmp = target.with_name(target.name + ".tmp")
+        pq.write_table(table, tmp, compression="zstd")
+        tmp.replace(target)
+        for p in parts:
+            p.unlink()
+        out[target.name] = target
+    return out
+
+
+class Recording:
+    """Columns of every topic in memory, written out every ``flush_s`` (or ``batch_rows``) as a whole
+    parquet part file, joined into one file per topic at the end (:func:`merge_parts`).
+
+    Nothing waits in memory for long: if the recorder is killed, everything up to its last second is
+    on disk in files that can be read, and the launcher joins them."""
+
+    def __init__(self, out_dir: Path, batch_rows: int = 20000, flush_s: float = 1.0):
         self.out_dir = Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
-        self.batch_rows = batch_rows
+        self.batch_rows, self.flush_s = batch_rows, flush_s
         self._cols = {t: {name: [] for name, _, _ in cols} for t, cols in COLUMNS.items()}
-        self._writers: dict[str, pq.ParquetWriter] = {}
+        self._parts = {t: 0 for t in COLUMNS}
+        self._last_flush_wall = time.time()
         # per topic, sender and DDS writer: samples and their sequence numbers
         self._counts: dict[str, dict[tuple[tuple[str, int], int], int]] = {t: defaultdict(int) for t in COLUMNS}
         self._seqs: dict[str, dict[tuple[tuple[str, int], int], set]] = {t: defaultdict(set) for t in COLUMNS}
@@ -91,27 +122,46 @@ class Recording:
         self._seqs[topic][key].add(msg.seq)
         if len(cols["k"]) >= self.batch_rows:
             self._flush(topic)
+        elif recv_ns * 1e-9 - self._last_flush_wall >= self.flush_s:
+            self.flush()
+
+    def tick(self) -> None:
+        """Flush if ``flush_s`` passed since the last flush (the recorder's idle loop calls this)."""
+        if time.time() - self._last_flush_wall >= self.flush_s:
+            self.flush()
+
+    def flush(self) -> None:
+        """Write every topic's pending rows as part files now."""
+        for topic in COLUMNS:
+            self._flush(topic)
+        self._last_flush_wall = time.time()
 
     def _schema(self, topic: str) -> pa.Schema:
         return pa.schema([(name, typ) for name, typ, _ in COLUMNS[topic]])
 
     def _flush(self, topic: str) -> None:
         cols = self._cols[topic]
-        table = pa.table({name: pa.array(cols[name], type=typ) for name, typ, _ in COLUMNS[topic]})
-        w = self._writers.get(topic)
-        if w is None:
-            w = self._writers[topic] = pq.ParquetWriter(self.out_dir / samples_file(topic), self._schema(topic))
-        w.write_table(table)
+        if not cols["k"]:
+            return
+        table = pa.table({name: pa.array(cols[name], type=typ) for name, typ, _ in COLUMNS[topic]},
+                         schema=self._schema(topic))
+        self._parts[topic] += 1
+        part = self.out_dir / f"samples_{topic}.part-{self._parts[topic]:06d}.parquet"
+        tmp = part.with_name(part.name + ".tmp")
+        pq.write_table(table, tmp)
+        tmp.replace(part)  # a part is whole or absent
         for v in cols.values():
             v.clear()
 
     def close(self) -> dict[str, Path]:
-        """Write what is left; returns file name -> path of every topic's file."""
-        out = {}
-        for topic in COLUMNS:
-            self._flush(topic)
-            self._writers.pop(topic).close()
-            out[samples_file(topic)] = self.out_dir / samples_file(topic)
+        """Write what is left and join the parts; returns file name -> path of every topic's file."""
+        self.flush()
+        out = merge_parts(self.out_dir)
+        for topic in COLUMNS:  # a topic nobody published still gets its (empty) file
+            target = self.out_dir / samples_file(topic)
+            if not target.is_file():
+                pq.write_table(self._schema(topic).empty_table(), target)
+            out[target.name] = target
         return out
 
     def _writers_of(self, topic: str) -> dict[tuple[str, int], dict[int, int]]:

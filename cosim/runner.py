@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import shutil
 from pathlib import Path
 
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
@@ -33,7 +34,7 @@ def run_scenario(s: Scenario, out: Path, progress: bool = True, force: bool = Fa
     from cosim.engines.dds import run_dds
     from cosim.engines.inproc import run_inproc
 
-    engines = {"inproc": run_inproc, "dds": run_dds}
+    engines = {"inproc": run_inproc, "dds": lambda s, **kw: run_dds(s, work_dir=Path(out).parent, **kw)}
     if s.engine not in engines:
         from cosim.config import ConfigError
 
@@ -46,4 +47,7 @@ def run_scenario(s: Scenario, out: Path, progress: bool = True, force: bool = Fa
         with Progress(*columns, transient=True) as bar:
             task = bar.add_task("run", total=s.steps)
             rec = engines[s.engine](s, progress=lambda k: bar.update(task, completed=k))
-    return rec, write_run(rec, out, extra_files=rec.files or None, force=force)
+    path = write_run(rec, out, extra_files=rec.files or None, force=force)
+    if rec.scratch is not None:
+        shutil.rmtree(rec.scratch, ignore_errors=True)
+    return rec, path

@@ -138,16 +138,20 @@ MAX_BLOCKING = duration(milliseconds=200)
 #: or a stranger's flood under a real sender's id (measured) -- evicted a real round before it was
 #: read, and a reliable reader does not ask for an evicted sample again.
 READER_SAMPLES = 20_000
-#: per-key history of data writers: how many newer samples may be written before an
-#: unacknowledged one is evicted. A reliable reader repairs a sample only while it is in the
-#: writer's history; with 8, a recorder starved of CPU for ~8 lock-step steps (~0.2 s on a
-#: loaded host) lost an input sample for good (no UDP drop: the repair came too late).
-WRITER_DEPTH = 128
-#: candidates, poses and inputs: reliable, volatile, KeepLast(WRITER_DEPTH) per sender key
+#: samples a data writer keeps until every reliable reader acknowledged them (KeepAll): a writer
+#: never drops an unacknowledged sample, it waits (flow control). With KeepLast(8), then (128), a
+#: recorder starved of CPU for ~0.2 s on a loaded host lost an input sample for good: the repair
+#: request came after the sample had left the writer's history. Now a missed sample is impossible
+#: by construction: if the readers fall this far behind, the writer blocks until they catch up.
+WRITER_SAMPLES = 100_000
+#: how long a write may wait for slow readers before it fails (naming the writer)
+WRITE_BLOCKING = duration(seconds=10)
+#: candidates, poses and inputs: reliable, volatile, KeepAll with resource limits
 DATA_QOS = Qos(
-    Policy.Reliability.Reliable(MAX_BLOCKING),
+    Policy.Reliability.Reliable(WRITE_BLOCKING),
     Policy.Durability.Volatile,
-    Policy.History.KeepLast(WRITER_DEPTH),
+    Policy.History.KeepAll,
+    Policy.ResourceLimits(max_samples=WRITER_SAMPLES, max_instances=-1, max_samples_per_instance=-1),
 )
 #: data readers also ignore the samples of their own participant (an agent does not hear itself)
 DATA_READER_QOS = Qos(

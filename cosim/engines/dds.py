@@ -36,7 +36,7 @@ from typing import Callable, Optional
 from cosim.config import Scenario, dump_scenario
 from cosim.engines.roles import READY_TIMEOUT_S, relayed
 from cosim.record import RunRecord
-from cosim.recorder import assemble_record
+from cosim.recorder import assemble_record, merge_parts
 from netem.dds import LauncherNode, clock
 from netem.ddsconfig import DdsNetwork, DomainLease
 from netem.messages import CommandKind, ReadyState
@@ -91,12 +91,20 @@ def _prebuild_cost(s: Scenario) -> None:
 
 def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Optional[int] = None,
             ready_timeout_s: float = READY_TIMEOUT_S, timeout_s: Optional[float] = None,
-            grace_s: float = 5.0, python: str = sys.executable) -> RunRecord:
-    """Run scenario ``s`` as separate processes over DDS on loopback; a failure sets ``record.error``."""
+            grace_s: float = 5.0, python: str = sys.executable, work_dir: Optional[Path] = None) -> RunRecord:
+    """Run scenario ``s`` as separate processes over DDS on loopback; a failure sets ``record.error``.
+
+    The processes' logs and the recorder's files go to a fresh directory below ``work_dir`` (default the
+    temp directory; :func:`cosim.runner.run_scenario` puts it beside the run directory, so that even a
+    launcher killed with SIGKILL leaves its data where the user looks). SIGTERM ends the run like Ctrl-C:
+    the run directory is still written, marked incomplete."""
     timeout_s = timeout_s if timeout_s is not None else 3.0 * s.duration_s + 60.0
     roster = Roster(s.n, recorders=1)
-    work = Path(tempfile.mkdtemp(prefix=f"dmpc-dds-{s.name}-"))
+    if work_dir is not None:
+        Path(work_dir).mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix=f".dmpc-dds-{s.name}-", dir=work_dir))
     atexit.register(shutil.rmtree, work, ignore_errors=True)
+    previous = signal.signal(signal.SIGTERM, _interrupt) if _main_thread() else None
     (work / "logs").mkdir()
     (work / "samples").mkdir()
     cfg = work / "config.yaml"
@@ -141,8 +149,12 @@ def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Opti
             for ch in children:
                 ch.close()
     rec = assemble_record(s, reports, error=failure)
-    recorder = reports.get((RECORDER, 0), {})
-    rec.recorder = recorder.get("recorder")
+    recorder = reports.get((RECORDER, 0))
+    if recorder is not None:
+        rec.recorder = recorder.get("recorder")
+    else:  # the recorder died: its part files are whole, join them; the capture is not complete
+        merge_parts(work / "samples")
+        rec.recorder = {"complete_capture": False, "error": "no report from the recorder (it did not finish)"}
     sim = reports.get((SIM, 0), {})
     rec.dds = {
         "domain_id": lease.domain_id,
@@ -159,12 +171,32 @@ def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Opti
     }
     rec.files = {p.name: p for p in sorted((work / "samples").glob("samples_*.parquet"))}
     rec.files["logs"] = work / "logs"
+    rec.scratch = work
+    if previous is not None:
+        signal.signal(signal.SIGTERM, previous)
     return rec
+
+
+def _interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+def _main_thread() -> bool:
+    import threading
+
+    return threading.current_thread() is threading.main_thread()
+
+
+#: children whose end does not end the run: observers (the formation goes on without a recorder)
+OBSERVERS = ("recorder",)
 
 
 def _supervise(node: LauncherNode, children: list[_Child], s: Scenario, progress: Optional[Progress],
                t_launch: float, timeout_s: float, grace_s: float) -> Optional[str]:
-    """Watch the children until all exited; returns the failure (None if the run went through)."""
+    """Watch the children until all exited; returns the failure (None if the run went through).
+
+    A control process that exits with an error, or announces FAILED, stops the run; an observer (the
+    recorder) that dies does not: the formation goes on, and its capture is reported incomplete."""
     failure: Optional[str] = None
     stop_deadline: Optional[float] = None
     shown = -1
@@ -178,9 +210,9 @@ def _supervise(node: LauncherNode, children: list[_Child], s: Scenario, progress
             return failure
         now = clock()
         if failure is None:
-            bad = [ch for ch in children if codes[ch.name] not in (None, 0)]
+            bad = [ch for ch in children if codes[ch.name] not in (None, 0) and ch.name not in OBSERVERS]
             failed_peers = [f"{node_name(r, i)}: {rd.detail}" for (r, i), rd in node.peer_states.items()
-                            if rd.state == ReadyState.FAILED]
+                            if rd.state == ReadyState.FAILED and node_name(r, i) not in (o + "0" for o in OBSERVERS)]
             if bad:
                 ch = bad[0]
                 failure = f"{ch.name} exited with code {codes[ch.name]}: {ch.tail()}"

@@ -250,6 +250,7 @@ def run_recorder_process(s, opts, network, ident: int = 0, out: Path | None = No
         end = t0 + opts.ready_timeout_s + opts.run_timeout(s.duration_s)
         while tap.stop is None and clock() < end:
             tap.idle(0.1)
+            recording.tick()
         if tap.stop is None:
             error, code = f"no STOP within the run bound ({end - t0:.0f} s)", 1
         # reports of everyone who took part (a process never seen will not report)

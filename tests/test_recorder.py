@@ -1,0 +1,96 @@
+"""The recorder cannot miss a sample by design (issue 11, item 1), and losing it loses no data.
+
+Design (docs/architecture.md): every data writer keeps each sample until every reliable reader has
+acknowledged it (KeepAll with resource limits: flow control instead of eviction), and the
+recorder writes whole part files every second. So a starved recorder only slows the writers down,
+and a killed one leaves everything up to its last second readable.
+"""
+
+from __future__ import annotations
+
+import json
+import multiprocessing as mp
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from cosim.config import validate_scenario
+from cosim.runner import run_scenario
+from tests.conftest import SCENARIOS, scenario_doc
+from tests.test_dds_engine import launched_run, wait_progress
+
+pytestmark = [pytest.mark.dds, pytest.mark.slow]
+
+
+def _hog(stop) -> None:
+    x = 0
+    while not stop.is_set():
+        x = (x * 31 + 7) % 1_000_003
+
+
+@pytest.fixture
+def cpu_hogs():
+    """Two busy processes beside the run: on two cores the run's processes fight for every slice."""
+    ctx = mp.get_context("spawn")
+    stop = ctx.Event()
+    hogs = [ctx.Process(target=_hog, args=(stop,), daemon=True) for _ in range(2)]
+    for h in hogs:
+        h.start()
+    yield
+    stop.set()
+    for h in hogs:
+        h.join(10)
+
+
+def test_twenty_loaded_runs_in_a_row_each_capture_every_sample(tmp_path, cpu_hogs):
+    s = validate_scenario(scenario_doc("paper_example_n2", plant={"model": "exact_unicycle"}, duration_s=15,
+                                       engine="dds"))
+    for run in range(20):
+        rec, out = run_scenario(s, tmp_path / f"run{run}", progress=False)
+        sm = json.loads((out / "summary.json").read_text())
+        assert rec.complete, (run, rec.error)
+        cap = sm["recorder"]
+        assert cap["complete_capture"] and not cap["missed"], (run, cap)
+        published = sum(a["published"]["candidate"] for a in sm["agents"])
+        assert len(pd.read_parquet(out / "samples_candidate.parquet")) == published
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(f"run{i}" for i in range(20))  # no scratch left
+
+
+def _recorder_of(parent: int) -> int:
+    for d in Path("/proc").iterdir():
+        try:
+            stat = (d / "stat").read_text().split(")")[-1].split()
+            cmd = (d / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if int(stat[1]) == parent and b"record" in cmd:
+            return int(d.name)
+    raise AssertionError("no recorder")
+
+
+def test_a_killed_recorder_loses_nothing_it_had_and_the_formation_goes_on(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "cosim.cli", "run", str(SCENARIOS / "paper_example_n2.yaml"), "--quiet",
+           "--set", "engine=dds", "--set", "plant.model=exact_unicycle", "--set", "duration_s=120",
+           "--out", str(out)]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        domain, run_id = launched_run(proc.pid, 60.0)
+        assert wait_progress(domain, run_id, steps=120, timeout_s=60.0) >= 120
+        time.sleep(1.5)  # a part file written after step 120
+        os.kill(_recorder_of(proc.pid), signal.SIGKILL)
+        text, _ = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    sm = json.loads((out / "summary.json").read_text())
+    assert sm["steps"] == 480 and sm["final_cost"] <= 1e-10, text  # the formation went on to the end
+    assert sm["recorder"]["complete_capture"] is False and "recorder" in sm["recorder"]["error"]
+    poses = pd.read_parquet(out / "samples_pose.parquet")  # joined from the part files it left
+    assert poses["k"].max() >= 120 and len(poses) < 2 * 481
