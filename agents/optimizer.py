@@ -78,7 +78,7 @@ class DistributedOptimizer:
     # -- one iteration ---------------------------------------------------------------------
     def propose(self) -> np.ndarray:
         """Own candidate u_i^[p+1] = u_i^[p] + w_i α_i ν_i with w_i = 1/N (eq. 13-16)."""
-        s, i, u = self.settings, self.i, self.view
+        i, u = self.i, self.view
         j0, grad = self.cost.value_and_gradient(u)
         g = grad[i]
         nu = np.minimum(np.maximum(u[i] - g, self.lower), self.upper) - u[i]  # ν = P(u - ∇_i J̃) - u

@@ -12,9 +12,9 @@ from cosim.config import validate_scenario
 from cosim.engines import inproc
 from cosim.outputs import MANIFEST
 from cosim.plants import PlantError
-from cosim.summary import time_below
 from cosim.rundir import FILES
 from cosim.runner import run_scenario
+from cosim.summary import time_below
 from cosim.tasks import random_task
 
 SUMMARY_KEYS = {

@@ -39,7 +39,7 @@ def check(ref, rec):
     miss = [a["missing"] - b["missing"] for a, b in zip(rec.summary()["agents"], ref.summary()["agents"])]
     assert miss[2] == pytest.approx(2 * iterations * n_window, rel=0.05)
     assert miss[0] == pytest.approx(iterations * n_window, rel=0.05) and miss[1] == pytest.approx(miss[0], rel=0.05)
-    sm, rs = rec.summary(), ref.summary()
+    sm = rec.summary()
     assert sm["agents"][2]["received_fraction"] < min(a["received_fraction"] for a in sm["agents"][:2])
     # the cost felt it: robot 2 drove on alone, on an open-loop guess of its peers
     window = slice(k0, k0 + n_window + 20)
