@@ -46,6 +46,7 @@ from cyclonedds.sub import DataReader, Subscriber
 from cyclonedds.topic import Topic
 
 from dmpc.errors import RunError
+from netem import dds_compat  # noqa: F401 - what the 0.10.2 binding lacks (the secure build)
 from netem.dds_types import DATA_QOS, DATA_READER_QOS, LATCHED_QOS, RECORDER_QOS, TOPICS, from_idl, to_idl
 from netem.ddsconfig import DdsNetwork, check_domain_id
 from netem.io import Loop, Receive
@@ -182,7 +183,7 @@ class Node:
         self.network = network
         self.domain_id = check_domain_id(domain_id)
         try:
-            _acquire_domain(self.domain_id, network.xml())
+            _acquire_domain(self.domain_id, network.xml(self.name))
             self._has_domain = True
             self.dp = DomainParticipant(domain_id)
         except DDSException as err:

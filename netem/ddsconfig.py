@@ -10,6 +10,10 @@ to ``Domain(id, xml)``:
 - :meth:`DdsNetwork.peers` (real robots, e.g. Raspberry Pis on Wi-Fi): a named
   interface and the explicit list of the other hosts, multicast off.
 
+With ``security`` (a :class:`netem.dds_security.DdsSecurity`) the document also
+holds the participant's ``<Security>`` element: its identity is named by the node
+(:meth:`DdsNetwork.xml` takes the node name).
+
 Each run uses its own domain id (:class:`DomainLease` hands out a free one on
 this host) and its own partition, so runs never see each other's samples.
 """
@@ -24,9 +28,12 @@ import re
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 from dmpc.errors import ConfigError
+
+if TYPE_CHECKING:
+    from netem.dds_security import DdsSecurity
 
 #: Cyclone's default port mapping allows domain ids 0..232
 MAX_DOMAIN_ID = 232
@@ -46,6 +53,8 @@ class DdsNetwork:
     peers: tuple[str, ...] = ("127.0.0.1",)
     #: participants per host (sim + agents + recorder + launcher + outside readers)
     max_participants: int = 16
+    #: DDS Security of every participant (None: an open network)
+    security: Optional["DdsSecurity"] = None
 
     def __post_init__(self) -> None:
         if not _IFACE.match(self.interface):
@@ -73,8 +82,14 @@ class DdsNetwork:
     def is_loopback(self) -> bool:
         return self.interface == "lo"
 
-    def xml(self) -> str:
-        """The Cyclone configuration document."""
+    def xml(self, node: str = "") -> str:
+        """The Cyclone configuration document of node ``node``'s participant."""
+        security = ""
+        if self.security is not None:
+            if not node:
+                raise DdsConfigError("dds security: a secured participant needs its node name (its identity)")
+            self.security.check(node)
+            security = self.security.xml(node)
         peers = "\n".join(f'        <Peer address="{p}"/>' for p in self.peers)
         return f"""<CycloneDDS>
   <Domain Id="any">
@@ -91,7 +106,7 @@ class DdsNetwork:
 {peers}
       </Peers>
     </Discovery>
-  </Domain>
+{security}  </Domain>
 </CycloneDDS>
 """
 
