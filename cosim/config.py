@@ -37,6 +37,7 @@ from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, Validatio
 from agents.settings import CodecSettings, ControllerSettings, FormationSettings, PolicySettings, Pose
 from cosim.plants.settings import DEFAULT_FMU, ExactPlantSettings, FmuPlantSettings, plant_kind
 from cosim.resources import is_name, shipped
+from cosim.security import SecuritySettings
 from cosim.sim_process import Pacing
 from dmpc.errors import ConfigError
 from netem.settings import NetworkProfile
@@ -75,6 +76,8 @@ class Scenario(BaseModel):
     codec: CodecSettings = CodecSettings()
     policy: PolicySettings = PolicySettings()
     network: NetworkProfile = NetworkProfile()
+    security: Optional[SecuritySettings] = Field(None, description="DDS Security of every participant "
+                                                 "(docs/security.md); None: an open network")
 
     @model_validator(mode="after")
     def _check(self) -> "Scenario":
@@ -101,6 +104,8 @@ class Scenario(BaseModel):
         if far:
             raise ValueError(f"{', '.join(far)}: positions beyond {MAX_COORDINATE_M:g} m from the origin "
                              "are outside what the cost can resolve (it grows with the 4th power)")
+        if self.security is not None and self.engine != "dds":
+            raise ValueError(f"security: only engine: dds has participants to secure (engine is {self.engine!r})")
         return self
 
     @property
@@ -228,13 +233,15 @@ def model_path(codec: CodecSettings) -> Optional[Path]:
 
 
 def resolve_paths(s: Scenario) -> Scenario:
-    """``s`` with its FMU and model as absolute paths (whether they exist is checked when used)."""
+    """``s`` with its FMU, model and security directory as absolute paths (whether they exist is checked when used)."""
     update: dict[str, Any] = {}
     if isinstance(s.plant, FmuPlantSettings):
         update["plant"] = s.plant.model_copy(update={"fmu": str(fmu_path(s.plant.fmu))})
     model = model_path(s.codec)
     if model is not None:
         update["codec"] = s.codec.model_copy(update={"model": str(model)})
+    if s.security is not None:
+        update["security"] = SecuritySettings(dir=str(Path(s.security.dir).expanduser().absolute()))
     return s.model_copy(update=update) if update else s
 
 

@@ -43,6 +43,14 @@ def node_names(robots: int, recorders: int = 1) -> list[str]:
             + [node_name(RECORDER, i) for i in range(recorders)] + [node_name(MEDIUM, 0), node_name(LAUNCHER, 0)])
 
 
+def run_nodes(s) -> list[str]:
+    """The nodes of a launched run of scenario ``s``: simulator, agents, one recorder, the launcher,
+    and the medium relay if the network is emulated (cosim.engines.dds)."""
+    from netem.topology import MEDIUM
+
+    return [n for n in node_names(s.n, 1) if n != MEDIUM or not s.network.is_ideal]
+
+
 def subject(node: str) -> str:
     return f"CN={node},O={ORGANIZATION}"
 

@@ -26,9 +26,10 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from cosim.config import ConfigError, load_scenario
+    from cosim.security import secured
 
     s = load_scenario(args.config, args.overrides)
     opts = process_options(args)
     if not 0 <= args.robot < s.n:
         raise ConfigError(f"--robot {args.robot}: the scenario has robots 0..{s.n - 1}")
-    return run_agent_process(s, args.robot, opts, network_of(opts, s.n))
+    return run_agent_process(s, args.robot, opts, secured(network_of(opts, s.n), s.security))

@@ -22,7 +22,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from cosim.config import load_scenario
+    from cosim.security import secured
 
     s = load_scenario(args.config, args.overrides)
     opts = process_options(args)
-    return run_medium_process(s, opts, network_of(opts, s.n))
+    return run_medium_process(s, opts, secured(network_of(opts, s.n), s.security))

@@ -32,6 +32,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 def main(args: argparse.Namespace) -> int:
     from cosim.config import ConfigError, load_scenario
     from cosim.outputs import check_directory
+    from cosim.security import secured
 
     s = load_scenario(args.config, args.overrides)
     opts = process_options(args)
@@ -39,5 +40,5 @@ def main(args: argparse.Namespace) -> int:
         check_directory(args.out, args.force)
     if not 0 <= args.ident < max(1, opts.recorders):
         raise ConfigError(f"--id {args.ident}: the run has recorders 0..{opts.recorders - 1}")
-    return run_recorder_process(s, opts, network_of(opts, s.n), ident=args.ident,
+    return run_recorder_process(s, opts, secured(network_of(opts, s.n), s.security), ident=args.ident,
                                 out=args.out, samples_dir=args.samples_dir, force=args.force)

@@ -28,7 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 def main(args: argparse.Namespace) -> int:
     from cosim.config import load_scenario
+    from cosim.security import secured
 
     s = load_scenario(args.config, args.overrides)
     opts = process_options(args)
-    return run_sim_process(s, opts, network_of(opts, s.n), input_timeout_s=args.input_timeout)
+    return run_sim_process(s, opts, secured(network_of(opts, s.n), s.security), input_timeout_s=args.input_timeout)

@@ -37,6 +37,7 @@ from cosim.config import Scenario, dump_scenario
 from cosim.engines.roles import READY_TIMEOUT_S, relayed
 from cosim.record import RunRecord
 from cosim.recorder import assemble_record, merge_parts
+from cosim.security import run_nodes, secured
 from netem.dds import LauncherNode, clock
 from netem.ddsconfig import DdsNetwork, DomainLease
 from netem.messages import CommandKind, ReadyState
@@ -100,6 +101,8 @@ def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Opti
     the run directory is still written, marked incomplete."""
     timeout_s = timeout_s if timeout_s is not None else 3.0 * s.duration_s + 60.0
     roster = Roster(s.n, recorders=1)
+    # security: refused without the plugins and checked for every node before anything starts
+    network = secured(DdsNetwork.loopback(roster.agents + 2 + roster.recorders + 4), s.security, run_nodes(s))
     if work_dir is not None:
         Path(work_dir).mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix=f".dmpc-dds-{s.name}-", dir=work_dir))
@@ -115,7 +118,6 @@ def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Opti
     failure: Optional[str] = None
     t0 = clock()
     with DomainLease(domain_id) as lease:
-        network = DdsNetwork.loopback(roster.agents + 2 + roster.recorders + 4)
         node = LauncherNode(roster, domain_id=lease.domain_id, run_id=run_id, network=network)
         common = ["--domain", str(lease.domain_id), "--run-id", run_id, "--ready-timeout", f"{ready_timeout_s:g}",
                   "--timeout", f"{timeout_s:g}"]
