@@ -10,6 +10,7 @@ so an intruder that got through would show as a difference, a conflict or a fore
 from __future__ import annotations
 
 import json
+import select
 import shutil
 import signal
 import subprocess
@@ -110,6 +111,8 @@ def test_security_is_refused_on_the_wheel_with_how_to_get_the_secure_build(tmp_p
 # -- intruders on a secured run ---------------------------------------------------------------------
 INTRUDER = textwrap.dedent("""
     import json, signal, sys, time
+    stop = []
+    signal.signal(signal.SIGTERM, lambda *a: stop.append(1))  # first: SIGTERM may come while importing
     from pathlib import Path
     import numpy as np
     from cyclonedds.core import DDSException, Policy, Qos
@@ -118,19 +121,18 @@ INTRUDER = textwrap.dedent("""
     from cyclonedds.sub import DataReader, Subscriber
     from cyclonedds.topic import Topic
     from agents.codecs import IdentityCodec
+    from netem import dds_compat  # the 0.10.2 binding's matched status
     from netem.dds_security import DdsSecurity, plugin_dir
     from netem.dds_types import DATA_QOS, DATA_READER_QOS, TOPICS, Candidate
     from netem.ddsconfig import DdsNetwork
     import dataclasses
     domain, run_id, sec_dir, node, steps = int(sys.argv[1]), sys.argv[2], sys.argv[3], sys.argv[4], int(sys.argv[5])
-    stop = []
-    signal.signal(signal.SIGTERM, lambda *a: stop.append(1))
     net = DdsNetwork.loopback(16)
     if sec_dir != "-":
         net = dataclasses.replace(net, security=DdsSecurity(Path(sec_dir), plugin_dir()))
     out = {"node": node, "created": False, "writer": False, "written": 0, "max_matched": 0, "received": 0}
     try:
-        Domain(domain, net.xml(node))
+        dom = Domain(domain, net.xml(node))  # kept: a dropped Domain leaves Cyclone's default configuration
         dp = DomainParticipant(domain)
         out["created"] = True
     except DDSException as err:
@@ -154,7 +156,11 @@ INTRUDER = textwrap.dedent("""
                                       code=code))
                     out["written"] += 1
                 out["max_matched"] = max(out["max_matched"], w.get_publication_matched_status().current_count)
-            out["received"] += sum(1 for s in rd.take(256) if s.sample_info.valid_data)
+            heard = sum(1 for s in rd.take(256) if s.sample_info.valid_data)
+            if heard and not out["received"]:
+                print("heard", flush=True)  # the first sample from someone else
+            out["received"] += heard
+            out["reader_matched"] = max(out.get("reader_matched", 0), rd.get_subscription_matched_status().current_count)
             i += 1
             time.sleep(0.005)
     print(json.dumps(out), flush=True)
@@ -164,6 +170,12 @@ INTRUDER = textwrap.dedent("""
 def _intruder(domain: int, run_id: str, sec_dir, node: str, steps: int) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-c", INTRUDER, str(domain), run_id, str(sec_dir), node, str(steps)],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _heard(p: subprocess.Popen, timeout_s: float) -> bool:
+    """Whether intruder ``p`` printed "heard" (its first sample from another participant) in time."""
+    ready, _, _ = select.select([p.stdout], [], [], timeout_s)
+    return bool(ready) and p.stdout.readline().strip() == "heard"
 
 
 @pytest.mark.dds
@@ -177,10 +189,9 @@ def test_a_secured_run_is_deaf_to_intruders_and_equals_the_undisturbed_run(tmp_p
     - a valid certificate and documents of another CA (identities named like ours);
     - our CA's read-only ``guest``: allowed on the domain, not permitted to write candidates.
     """
-    duration = 60.0
-    ref = run_inproc(validate_scenario(scenario_doc("paper_example_n2", plant={"model": "exact_unicycle"},
-                                                    duration_s=duration)))
-    steps = int(duration / 0.25)
+    duration = 120.0  # ~25 s of steps on this host: time for the other intruders to join
+    s = validate_scenario(scenario_doc("paper_example_n2", plant={"model": "exact_unicycle"}, duration_s=duration))
+    ref, steps = run_inproc(s), s.steps
     ours, foreign = tmp_path / "ours", tmp_path / "foreign"
     init_security(ours, robots=2, observers=["guest"])
     init_security(foreign, robots=2)
@@ -194,8 +205,11 @@ def test_a_secured_run_is_deaf_to_intruders_and_equals_the_undisturbed_run(tmp_p
     intruders = []
     try:
         domain, run_id = launched_run(proc.pid, 60.0)
-        for sec, node in (("-", "stranger"), ("-", "stranger"), (foreign, "agent1"), (foreign, "agent0"),
-                          (ours, "guest")):
+        # the guest first: it takes a participant index our nodes probe (9 on this host: five are the
+        # run's); when it hears real candidates the run is under way, and the others join
+        intruders.append(_intruder(domain, run_id, ours, "guest", steps))
+        assert _heard(intruders[0], 90.0), "the guest heard no candidate of the run"
+        for sec, node in (("-", "stranger"), ("-", "stranger"), (foreign, "agent1"), (foreign, "agent0")):
             intruders.append(_intruder(domain, run_id, sec, node, steps))
         text, _ = proc.communicate(timeout=240)
     finally:
@@ -203,7 +217,13 @@ def test_a_secured_run_is_deaf_to_intruders_and_equals_the_undisturbed_run(tmp_p
             proc.kill()
         for p in intruders:
             p.send_signal(signal.SIGTERM)
-    got = [json.loads(p.communicate(timeout=30)[0]) for p in intruders]
+    got = []
+    print("intruders:")
+    for p in intruders:
+        stdout, stderr = p.communicate(timeout=30)
+        assert p.returncode == 0 and stdout, stderr
+        got.append(json.loads(stdout.splitlines()[-1]))
+        print(got[-1])
     assert proc.returncode == 0, text
     sm = json.loads((out / "summary.json").read_text())
     traj = pd.read_parquet(out / "trajectory.parquet")
@@ -211,10 +231,11 @@ def test_a_secured_run_is_deaf_to_intruders_and_equals_the_undisturbed_run(tmp_p
     assert sm["complete"] and sm["final_cost"] == ref.summary()["final_cost"]
     assert sm["integrity"] == {"rejected": {}, "conflicts": 0}  # nothing foreign reached an agent
     assert sm["recorder"]["foreign_samples"] == 0 and sm["recorder"]["complete_capture"]
-    strangers, others, guest = got[:2], got[2:4], got[4]
+    guest, strangers, others = got[0], got[1:3], got[3:5]
     for g in strangers + others:  # they wrote, and only their twin heard them: none of our 3 candidate readers
         assert g["created"] and g["writer"] and g["written"] > 100, g
-        assert g["max_matched"] == 1 and g["received"] > 0, g
+        assert g["max_matched"] == g["reader_matched"] == 1 and g["received"] > 0, g
     # the guest is one of us: authenticated, it may read the real candidates, but not write one
     assert guest["created"] and not guest["writer"] and guest["written"] == 0, guest
-    assert guest["received"] > 0, guest
+    assert "NOT_ALLOWED_BY_SECURITY" in guest["writer_error"]
+    assert guest["received"] > 0 and guest["reader_matched"] == 2, guest  # both agents' writers
