@@ -239,3 +239,25 @@ def test_a_secured_run_is_deaf_to_intruders_and_equals_the_undisturbed_run(tmp_p
     assert guest["created"] and not guest["writer"] and guest["written"] == 0, guest
     assert "NOT_ALLOWED_BY_SECURITY" in guest["writer_error"]
     assert guest["received"] > 0 and guest["reader_matched"] == 2, guest  # both agents' writers
+
+
+@pytest.mark.dds
+@pytest.mark.slow
+@pytest.mark.skipif(not SECURE_BUILD, reason=NO_PLUGINS)
+def test_the_medium_relay_is_secured_too(tmp_path):
+    """An emulated network puts the medium relay between every writer and reader: it authenticates with
+    its own identity and is permitted to pass candidates, poses and inputs on. Lossless and lock-step,
+    the relayed secured run equals the undisturbed inproc run."""
+    from cosim.runner import run_scenario
+
+    network = {"name": "delayed", "delay_ms": 2.0}
+    doc = scenario_doc("paper_example_n2", plant={"model": "exact_unicycle"}, duration_s=20.0, network=network)
+    ref = run_inproc(validate_scenario(doc))
+    init_security(tmp_path / "sec", robots=2)
+    s = validate_scenario(dict(doc, engine="dds", security={"dir": str(tmp_path / "sec")}))
+    rec, out = run_scenario(s, tmp_path / "run", progress=False)
+    assert rec.complete, rec.error
+    sm = json.loads((out / "summary.json").read_text())
+    assert sm["dds"]["relayed"] and sm["received_fraction"] == 1.0
+    traj = pd.read_parquet(out / "trajectory.parquet")
+    assert np.array_equal(traj[["x", "y", "theta"]].to_numpy(), ref.trajectory_frame()[["x", "y", "theta"]].to_numpy())
