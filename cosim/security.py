@@ -145,12 +145,13 @@ def init_security(directory: Path, robots: int, recorders: int = 1, observers: I
         written.append(_write(directory / "ca" / f"{which}_ca.key.pem", _pem(key), private=True))
         cas[which + "_key"] = key
     grants = []
-    for node in node_names(robots, recorders) + observers:
+    roles = [(n, role_of(n)) for n in node_names(robots, recorders)] + [(o, "observer") for o in observers]
+    for node, role in roles:
         key = _new_key()
         cert = _certificate(node, key, cas["identity"], cas["identity_key"], days, ca=False)
         written.append(_write(directory / "identities" / f"{node}.pem", _pem(cert)))
         written.append(_write(directory / "identities" / f"{node}.key.pem", _pem(key), private=True))
-        grants.append(Grant(subject(node), ROLE_PUBLISHES.get(role_of(node), ROLE_PUBLISHES["observer"])))
+        grants.append(Grant(subject(node), ROLE_PUBLISHES[role]))
     start = dt.datetime.now(dt.timezone.utc) - dt.timedelta(minutes=5)
     stamp = "%Y-%m-%dT%H:%M:%S"
     docs = {"governance": governance_xml(),

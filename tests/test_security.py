@@ -40,8 +40,8 @@ def _openssl(*args: str) -> subprocess.CompletedProcess:
 @pytest.mark.skipif(shutil.which("openssl") is None, reason="needs the openssl command (an independent verifier)")
 def test_init_makes_identities_and_documents_openssl_accepts(tmp_path):
     d = tmp_path / "sec"
-    init_security(d, robots=3, observers=["monitor"])
-    for node in node_names(3) + ["monitor"]:
+    init_security(d, robots=3, observers=["monitor", "agent7"])  # an observer named like an agent is one
+    for node in node_names(3) + ["monitor", "agent7"]:
         ok = _openssl("verify", "-CAfile", str(d / "identity_ca.pem"), str(d / "identities" / f"{node}.pem"))
         assert ok.returncode == 0 and ": OK" in ok.stdout, ok.stderr
         assert (d / "identities" / f"{node}.key.pem").stat().st_mode & 0o077 == 0  # private keys: owner only
@@ -54,11 +54,12 @@ def test_init_makes_identities_and_documents_openssl_accepts(tmp_path):
         wrong = _openssl("smime", "-verify", "-in", str(d / f"{doc}.p7s"), "-CAfile", str(d / "identity_ca.pem"))
         assert wrong.returncode != 0
     perms = (d / "permissions.xml").read_text()
-    assert perms.count("<grant ") == len(node_names(3)) + 1
+    assert perms.count("<grant ") == len(node_names(3)) + 2
     # an agent publishes candidates, the observer nothing
     agent = perms.split('<grant name="CN=agent2,O=dmpc">')[1].split("</grant>")[0]
-    monitor = perms.split('<grant name="CN=monitor,O=dmpc">')[1].split("</grant>")[0]
-    assert "<publish><topics><topic>dmpc_candidate</topic>" in agent and "<publish>" not in monitor
+    observers = [perms.split(f'<grant name="CN={o},O=dmpc">')[1].split("</grant>")[0] for o in ("monitor", "agent7")]
+    assert "<publish><topics><topic>dmpc_candidate</topic>" in agent
+    assert all("<publish>" not in o and "<subscribe>" in o for o in observers)
 
 
 def test_init_refuses_a_directory_in_use_and_bad_counts(tmp_path):
