@@ -22,7 +22,7 @@ from typing import Iterable, Optional
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from dmpc.errors import ConfigError
+from dmpc.errors import ConfigError, InputFileError
 
 #: certificate subjects: CN = the node name (netem.topology.node_name), O = this
 ORGANIZATION = "dmpc"
@@ -110,10 +110,13 @@ def smime_sign(document: str, cert, key) -> bytes:
 
 
 def _write(path: Path, data: bytes, private: bool = False) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(data)
-    if private:
-        path.chmod(0o600)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_bytes(data)
+        if private:
+            path.chmod(0o600)
+    except OSError as err:
+        raise InputFileError(f"security init: cannot write {path}: {err.strerror}") from None
     return path
 
 

@@ -25,6 +25,7 @@ import pytest
 from cosim.config import ConfigError, validate_scenario
 from cosim.engines.inproc import run_inproc
 from cosim.security import init_security, node_names
+from dmpc.errors import InputFileError
 from netem.dds_security import plugin_dir
 from tests.conftest import SCENARIOS, scenario_doc
 
@@ -72,6 +73,9 @@ def test_init_refuses_a_directory_in_use_and_bad_counts(tmp_path):
         init_security(tmp_path / "y", robots=0)
     with pytest.raises(ConfigError, match="observer name 'sim'"):
         init_security(tmp_path / "y", robots=2, observers=["sim"])
+    (tmp_path / "file").write_text("")
+    with pytest.raises(InputFileError, match="cannot write"):
+        init_security(tmp_path / "file" / "sec", robots=2)
 
 
 def test_plugins_are_found_next_to_the_library_or_in_debians_directory(tmp_path):
