@@ -62,7 +62,7 @@ def main() -> int:
     rows.append(("autoencoder numpy pack+unpack, float16 wire (agent path)",
                  per_call_us(lambda u: ae16.unpack(ae16.wire_id, ae16.fingerprint, ae16.pack(u)), msgs)))
     for dtype in (torch.float64, torch.float32):
-        tm = TorchAutoencoder(card, arrays, 20, dtype=dtype).eval()
+        tm = TorchAutoencoder.from_model(card, arrays, dtype=dtype).eval()
         tmsgs = [torch.from_numpy(u.reshape(-1)).to(dtype) for u in msgs]
 
         def call(t, tm=tm):

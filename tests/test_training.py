@@ -1,9 +1,10 @@
-"""The training pipeline on a small generated data set: data, gradients, fitting, export, PCA."""
+"""The training pipeline on a small generated data set: data, one autoencoder definition, learning, export, PCA."""
 
 from __future__ import annotations
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -11,11 +12,14 @@ import pytest
 torch = pytest.importorskip("torch")
 
 from agents.codecs import AutoencoderCodec, PCACodec  # noqa: E402
+from agents.codecs.autoencoder import HIDDEN_ACTIVATIONS, Architecture  # noqa: E402
+from agents.codecs.modelfile import read_model, write_model  # noqa: E402
 from cosim.experiments import training_data as tgen  # noqa: E402
+from cosim.resources import shipped  # noqa: E402
 from training import dataset as tdata  # noqa: E402
-from training.fit import FitSettings, export, fit, normalise, split_by_scenario, with_arch  # noqa: E402
-from training.mlp import Architecture, FlatMLP, ReconstructionLoss, TorchAutoencoder  # noqa: E402
-from training.pca import fit_and_export  # noqa: E402
+from training.fit import FitSettings, evaluate, export, fit, normalise, split_by_scenario, with_arch  # noqa: E402
+from training.mlp import TorchAutoencoder  # noqa: E402
+from training.pca import fit_and_export, fit_pca, reconstruction_mse  # noqa: E402
 
 H = 20
 LOWER = np.array([-0.4, -math.pi / 8])
@@ -75,71 +79,84 @@ def test_split_is_by_scenario_and_seeded():
     assert np.array_equal(tr, split_by_scenario(sc, (0.7, 0.1, 0.2), seed=1)[0])
 
 
-@pytest.mark.parametrize("act", ["tanh", "sigmoid", "relu", "leaky_relu"])
+def _card(arch: Architecture) -> dict:
+    return {"kind": "autoencoder", "horizon": H, "zero_exact": arch.zero_exact, "architecture": arch.card(),
+            "normalisation": {"type": "bounds", "lower": LOWER.tolist(), "upper": UPPER.tolist()}}
+
+
+@pytest.mark.parametrize("act", HIDDEN_ACTIVATIONS)
 @pytest.mark.parametrize("zero_exact", [False, True])
-def test_hand_written_gradient_equals_autograd(act, zero_exact):
-    torch.manual_seed(0)
-    net = FlatMLP(Architecture(activation=act, code_length=5), seed=2, dtype=torch.float64)
-    x = torch.rand(64, 40, dtype=torch.float64) * 2 - 1
-    x0 = torch.zeros(1, 40, dtype=torch.float64)
-    lv = ReconstructionLoss(zero_exact, x0).step(net, x)
-    theta = net.theta.detach().clone().requires_grad_(True)
-
-    def model(inp):
-        h = inp
-        for l, (o, out, inn) in enumerate(net.slices):
-            h = h @ theta[o:o + out * inn].view(out, inn).T + theta[o + out * inn:o + out * inn + out]
-            a = net.acts[l]
-            h = {"tanh": torch.tanh, "sigmoid": torch.sigmoid, "relu": torch.relu,
-                 "leaky_relu": lambda t: torch.nn.functional.leaky_relu(t, 0.01)}.get(a, lambda t: t)(h)
-        return h
-
-    y = model(x) - model(x0) if zero_exact else model(x)
-    ref = torch.mean((y - x) ** 2)
-    ref.backward()
-    assert lv == pytest.approx(float(ref.detach()), rel=1e-12)
-    torch.testing.assert_close(net.theta.grad, theta.grad, rtol=1e-10, atol=1e-13)
+def test_torch_module_of_the_spec_and_numpy_codec_agree(tmp_path, act, zero_exact):
+    """One definition: the torch module built from the spec and the numpy codec read from its file."""
+    arch = Architecture(encoder=(26, 15), code_length=8, decoder=(25, 30), activation=act, zero_exact=zero_exact)
+    net = TorchAutoencoder(arch, LOWER, UPPER, seed=5, dtype=torch.float64)
+    path = write_model(tmp_path / "ae.json", _card(arch), net.arrays())
+    codec = AutoencoderCodec.from_file(path, H, LOWER, UPPER)
+    assert codec.arch == arch and Architecture.from_card(json.loads(path.read_text()), path) == arch
+    u = np.random.default_rng(1).uniform(LOWER, UPPER, (64, H, 2))
+    u[0] = 0.0
+    with torch.no_grad():
+        t_code = net.encode(torch.from_numpy(u.reshape(64, -1))).numpy()
+        t_out = net.decode(torch.from_numpy(t_code)).numpy()
+    n_code = np.array([codec.encode(x) for x in u])
+    np.testing.assert_allclose(n_code, t_code, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.array([codec.decode(c).ravel() for c in n_code]), t_out, rtol=0, atol=1e-12)
+    if zero_exact:
+        assert np.all(n_code[0] == 0.0) and np.all(codec.decode(n_code[0]) == 0.0)
 
 
-def test_a_few_epochs_reduce_the_loss(small):
+@pytest.mark.parametrize("name", ["autoencoder", "autoencoder_paper"])
+def test_shipped_models_give_the_recorded_codes_bit_for_bit(name):
+    """Codes and reconstructions recorded with the codec before the one-spec refactor (commit b9a3feb)."""
+    ref = np.load(Path(__file__).parent / "data" / "shipped_autoencoder_codes.npz")
+    codec = AutoencoderCodec.from_file(shipped("model", name, "m"), H, LOWER, UPPER)
+    if str(ref[f"{name}_sha256"]) != codec.card["weights_sha256"]:
+        pytest.fail(f"{name}: shipped weights changed; record new reference codes for them")
+    codes = np.array([codec.encode(x) for x in ref["u"]])
+    assert np.array_equal(codes, ref[f"{name}_code"])
+    assert np.array_equal(np.array([codec.decode(c) for c in codes]), ref[f"{name}_decoded"])
+    card, arrays = read_model(codec.path, "autoencoder")
+    net = TorchAutoencoder.from_model(card, arrays)
+    with torch.no_grad():
+        t_code = net.encode(torch.from_numpy(ref["u"].reshape(len(codes), -1))).numpy()
+    np.testing.assert_allclose(codes, t_code, rtol=0, atol=1e-12)
+
+
+def test_training_learns_beyond_pca_with_fewer_components(small):
+    """Held-out reconstruction of a code-5 network after 40 epochs: 8x below the untrained network, and below
+    PCA with 3 components fitted on the same training split (an independent linear reference)."""
     _, ds = small
-    s = with_arch(FitSettings(epochs=4, batch=64, lr=0.003), code_length=5)
-    net0 = FlatMLP(s.arch, s.seed)
-    tr, va, _ = split_by_scenario(ds.scenario, s.split, s.seed)
-    xva = torch.from_numpy(normalise(ds.u[va], H).astype(np.float32))
-    initial = ReconstructionLoss(False, torch.zeros(1, 40)).evaluate(net0, xva)
+    s = with_arch(FitSettings(epochs=40, batch=64, lr=0.01, schedule="cosine"), code_length=5)
+    tr, _, te = split_by_scenario(ds.scenario, s.split, s.seed)
+    x = normalise(ds.u, H)
+    comps, _, mean = fit_pca(x[tr])
+    pca3 = reconstruction_mse(x[te], comps, mean, 3)
+    untrained = evaluate(TorchAutoencoder(s.arch, LOWER, UPPER, seed=s.seed), torch.from_numpy(x[te].astype(np.float32)))
     res = fit(ds, s)
     vals = [h["val_mse"] for h in res.history]
     assert res.val_mse == min(vals) and res.best_epoch == 1 + int(np.argmin(vals))
-    assert res.val_mse < 0.5 * initial, (initial, vals)
-    assert res.history[-1]["train_mse"] < res.history[0]["train_mse"]
-    assert math.isfinite(res.test_mse) and res.samples["train"] + res.samples["validation"] + res.samples["test"] == len(ds)
+    assert res.test_mse < untrained / 8, (untrained, res.test_mse)
+    assert res.test_mse < pca3, (pca3, res.test_mse)
+    assert res.samples["train"] + res.samples["validation"] + res.samples["test"] == len(ds)
 
 
 @pytest.mark.parametrize("zero_exact", [False, True])
-def test_exported_model_in_numpy_equals_torch(small, tmp_path, zero_exact):
+def test_exported_model_in_numpy_equals_the_trained_network(small, tmp_path, zero_exact):
     _, ds = small
-    res = fit(ds, FitSettings(epochs=2, batch=128, zero_exact=zero_exact))
+    res = fit(ds, with_arch(FitSettings(epochs=2, batch=128), zero_exact=zero_exact))
     path = export(res, ds, tmp_path / "ae.json")
     card = json.loads(path.read_text())
     for key in ("architecture", "normalisation", "dataset", "metrics", "training", "versions"):
         assert key in card
     assert card["dataset"]["sha256"] == ds.sha256 and card["architecture"]["summary"] == "40-30-25-10 | 10-20-35-40"
-    assert card["metrics"]["test_mse"] == pytest.approx(res.test_mse)
+    assert card["metrics"]["test_mse"] == pytest.approx(res.test_mse) and card["zero_exact"] == zero_exact
     assert (tmp_path / "ae_loss.png").stat().st_size > 0 and (tmp_path / "ae_history.csv").exists()
     codec = AutoencoderCodec.from_file(str(path), H, LOWER, UPPER)
-    ref = TorchAutoencoder(card, dict(np.load(path.with_suffix(".npz"))), H)
     u = np.concatenate([ds.u[::50], np.zeros((1, 40))])
-    with torch.no_grad():
-        t_code = ref.encode(torch.from_numpy(u)).numpy()
-        t_out = ref(torch.from_numpy(u)).numpy()
-    n_code = np.array([codec.encode(x.reshape(H, 2)) for x in u])
-    n_out = np.array([codec.decode(c).ravel() for c in n_code])
-    np.testing.assert_allclose(n_code, t_code, rtol=0, atol=1e-6)
-    np.testing.assert_allclose(n_out, t_out, rtol=0, atol=1e-6)
+    n_out = np.array([codec.decode(codec.encode(x.reshape(H, 2))).ravel() for x in u])
     # the float32 network that was trained gives the same reconstructions (to float32 rounding)
-    x = torch.from_numpy(normalise(u, H).astype(np.float32))
-    y = res.net.forward(x) - (res.net.forward(torch.zeros(1, 40)) if zero_exact else 0)
+    with torch.no_grad():
+        y = res.net(torch.from_numpy(normalise(u, H).astype(np.float32)))
     np.testing.assert_allclose(y.double().numpy() * np.tile(UPPER, H), n_out, rtol=0, atol=1e-5)
     if zero_exact:
         assert np.all(n_out[-1] == 0.0)

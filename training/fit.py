@@ -11,6 +11,7 @@ weights of the epoch with the lowest validation loss are kept.
 
 from __future__ import annotations
 
+import copy
 import csv
 import math
 import platform
@@ -23,10 +24,11 @@ from typing import Any, Callable, Optional
 import numpy as np
 import torch
 
+from agents.codecs.autoencoder import Architecture
 from agents.codecs.modelfile import bounds_scaling, write_model
 from agents.settings import Bounds
 from training.dataset import Dataset
-from training.mlp import Architecture, FlatMLP, ReconstructionLoss, set_threads
+from training.mlp import TorchAutoencoder, set_threads
 
 #: the input bounds the recipe's controller uses (normalisation of the data)
 BOUNDS = Bounds()
@@ -36,28 +38,29 @@ UPPER = np.array([BOUNDS.v[1], BOUNDS.omega[1]])
 
 @dataclass(frozen=True)
 class FitSettings:
-    """Hyper-parameters of one training run (defaults: the paper's best setting)."""
+    """Hyper-parameters of one training run (defaults: the paper's best setting, constant learning rate)."""
 
     arch: Architecture = Architecture()
     epochs: int = 200
     batch: int = 256
     lr: float = 0.001482
     optimizer: str = "adam"  # "adam" or "sgd"
+    #: "constant" (the paper's) or "cosine": lr decays as lr·(1 + cos(π e/E))/2 over the E epochs
+    schedule: str = "constant"
     seed: int = 0
     split: tuple[float, float, float] = (0.7, 0.1, 0.2)
-    zero_exact: bool = False
     train_fraction: float = 1.0  # use only this share of the training scenarios (search budget)
     threads: int = 1
 
     def card(self) -> dict[str, Any]:
         d = asdict(self)
         d.pop("arch")
-        return d
+        return {**d, "zero_exact": self.arch.zero_exact}
 
 
 @dataclass
 class FitResult:
-    net: FlatMLP
+    net: TorchAutoencoder
     settings: FitSettings
     history: list[dict[str, float]] = field(default_factory=list)
     best_epoch: int = 0
@@ -88,15 +91,46 @@ def normalise(u: np.ndarray, horizon: int) -> np.ndarray:
     return (u - mid) / half
 
 
-def _optimizer(s: FitSettings, theta: torch.nn.Parameter) -> torch.optim.Optimizer:
-    if s.optimizer == "adam":
-        try:
-            return torch.optim.Adam([theta], lr=s.lr, fused=True)
-        except (RuntimeError, TypeError):  # fused CPU Adam needs torch >= 2.4
-            return torch.optim.Adam([theta], lr=s.lr)
+def make_optimizer(s: FitSettings, params) -> torch.optim.Optimizer:
+    params = list(params)
+    if s.optimizer == "adam":  # fused: one kernel for all 12 tensors, ~1.5x faster epochs here (bench_training)
+        return torch.optim.Adam(params, lr=s.lr, fused=True)
     if s.optimizer == "sgd":
-        return torch.optim.SGD([theta], lr=s.lr)
+        return torch.optim.SGD(params, lr=s.lr)
     raise ValueError(f"optimizer must be 'adam' or 'sgd', got {s.optimizer!r}")
+
+
+def _schedule(s: FitSettings, opt: torch.optim.Optimizer) -> Optional[torch.optim.lr_scheduler.LRScheduler]:
+    if s.schedule == "constant":
+        return None
+    if s.schedule == "cosine":
+        return torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=s.epochs)
+    raise ValueError(f"schedule must be 'constant' or 'cosine', got {s.schedule!r}")
+
+
+def train_epoch(net: TorchAutoencoder, opt: torch.optim.Optimizer, x: torch.Tensor, batch: int,
+                gen: torch.Generator) -> float:
+    """One pass over x in shuffled mini-batches (MSE, autograd); the running mean training loss."""
+    xe = torch.index_select(x, 0, torch.randperm(len(x), generator=gen))
+    total = 0.0
+    for a in range(0, len(x), batch):
+        xb = xe[a:a + batch]
+        loss = torch.nn.functional.mse_loss(net(xb), xb)
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        opt.step()
+        total += float(loss.detach()) * len(xb)
+    return total / len(x)
+
+
+@torch.no_grad()
+def evaluate(net: TorchAutoencoder, x: torch.Tensor, chunk: int = 65536) -> float:
+    """Mean squared reconstruction error over x (normalised units)."""
+    total = 0.0
+    for a in range(0, len(x), chunk):
+        xb = x[a:a + chunk]
+        total += float(((net(xb) - xb).double() ** 2).sum())
+    return total / max(1, x.numel())
 
 
 EpochCallback = Callable[[int, float, float], None]
@@ -118,61 +152,51 @@ def fit(ds: Dataset, s: FitSettings, on_epoch: Optional[EpochCallback] = None) -
         raise ValueError(f"split {s.split} of {len(np.unique(ds.scenario))} scenarios leaves a set empty")
     x = torch.from_numpy(normalise(ds.u, horizon).astype(np.float32))
     xtr, xva, xte = x[torch.from_numpy(tr)], x[torch.from_numpy(va)], x[torch.from_numpy(te)]
-    x0 = torch.from_numpy(normalise(np.zeros((1, 2 * horizon)), horizon).astype(np.float32))
-    net = FlatMLP(s.arch, s.seed)
-    loss = ReconstructionLoss(s.zero_exact, x0)
-    opt = _optimizer(s, net.theta)
+    net = TorchAutoencoder(s.arch, LOWER, UPPER, seed=s.seed)
+    opt = make_optimizer(s, net.parameters())
+    sched = _schedule(s, opt)
     gen = torch.Generator().manual_seed(s.seed)
     res = FitResult(net, s, samples={"train": len(tr), "validation": len(va), "test": len(te)},
                     scenarios={k: int(len(np.unique(ds.scenario[i]))) for k, i in
                                (("train", tr), ("validation", va), ("test", te))})
-    best_val, best_theta = math.inf, net.theta.detach().clone()
-    n = len(xtr)
+    best_val, best_state = math.inf, copy.deepcopy(net.state_dict())
     for epoch in range(1, s.epochs + 1):
         te0 = time.perf_counter()
-        xe = torch.index_select(xtr, 0, torch.randperm(n, generator=gen))
-        total = 0.0
-        for a in range(0, n, s.batch):
-            xb = xe[a:a + s.batch]
-            total += loss.step(net, xb) * len(xb)
-            opt.step()
-        train = total / n
-        val = loss.evaluate(net, xva)
+        train = train_epoch(net, opt, xtr, s.batch, gen)
+        if sched is not None:
+            sched.step()
+        val = evaluate(net, xva)
         if not math.isfinite(val):
             raise FloatingPointError(f"validation loss is {val} at epoch {epoch} (lr {s.lr} too large?)")
         if val < best_val:
-            best_val, best_theta, res.best_epoch = val, net.theta.detach().clone(), epoch
+            best_val, best_state, res.best_epoch = val, copy.deepcopy(net.state_dict()), epoch
         res.history.append({"epoch": epoch, "train_mse": train, "val_mse": val,
                             "seconds": time.perf_counter() - te0})
         if on_epoch:
             on_epoch(epoch, train, val)
-    with torch.no_grad():
-        net.theta.copy_(best_theta)
-    res.train_mse = loss.evaluate(net, xtr)
+    net.load_state_dict(best_state)
+    res.train_mse = evaluate(net, xtr)
     res.val_mse = best_val
-    res.test_mse = loss.evaluate(net, xte)
-    res.test_mse_physical = _physical_mse(net, loss, xte, horizon)
-    res.diagnostics = _diagnostics(net, loss, ds.u[te], horizon)
+    res.test_mse = evaluate(net, xte)
+    res.test_mse_physical = _physical_mse(net, xte, horizon)
+    res.diagnostics = _diagnostics(net, ds.u[te], horizon)
     res.wall_time_s = time.perf_counter() - t0
     return res
 
 
-@torch.no_grad()
-def _reconstruct(net: FlatMLP, loss: ReconstructionLoss, x: torch.Tensor) -> torch.Tensor:
-    y = net.forward(x)
-    return y - net.forward(loss.x0.clone()) if loss.zero_exact else y
-
-
-def _physical_mse(net: FlatMLP, loss: ReconstructionLoss, x: torch.Tensor, horizon: int) -> tuple[float, float]:
+def _physical_mse(net: TorchAutoencoder, x: torch.Tensor, horizon: int) -> tuple[float, float]:
     _, half = bounds_scaling(LOWER, UPPER, horizon)
-    r = (_reconstruct(net, loss, x) - x).double().numpy() * half
+    with torch.no_grad():
+        r = (net(x) - x).double().numpy() * half
     return float(np.mean(r[:, 0::2] ** 2)), float(np.mean(r[:, 1::2] ** 2))
 
 
-def _diagnostics(net: FlatMLP, loss: ReconstructionLoss, u_test: np.ndarray, horizon: int) -> dict[str, float]:
+@torch.no_grad()
+def _diagnostics(net: TorchAutoencoder, u_test: np.ndarray, horizon: int) -> dict[str, float]:
     """What sets the closed-loop floor: the error at u = 0 and on near-converged candidates."""
     _, half = bounds_scaling(LOWER, UPPER, horizon)
-    zero = (_reconstruct(net, loss, loss.x0.clone()).double().numpy() - loss.x0.double().numpy()) * half
+    x0 = net.x0.reshape(1, -1)
+    zero = (net(x0) - x0).double().numpy() * half
     out = {"zero_reconstruction_max_abs": float(np.max(np.abs(zero)))}
     size = np.max(np.abs(u_test) / np.tile(UPPER, horizon), axis=1)  # ‖x‖∞ in normalised units
     for th in (1e-2, 1e-4):
@@ -180,7 +204,7 @@ def _diagnostics(net: FlatMLP, loss: ReconstructionLoss, u_test: np.ndarray, hor
         out[f"test_samples_below_{th:g}"] = int(sel.sum())
         if sel.any():
             x = torch.from_numpy(normalise(u_test[sel], horizon).astype(np.float32))
-            r = (_reconstruct(net, loss, x) - x).double().numpy()
+            r = (net(x) - x).double().numpy()
             out[f"rmse_below_{th:g}"] = float(np.sqrt(np.mean(r ** 2)))
     return out
 
@@ -205,11 +229,11 @@ def model_card(res: FitResult, ds: Dataset, data_path: Optional[Path], name: str
         "name": name,
         "description": "Learned 2H -> code -> 2H autoencoder of candidate input trajectories (paper section 4)"
         + ("; zero-exact: E0(u)=E(u)-E(0), D0(c)=D(c+E(0))-D(E(0)), trained with that correction"
-           if s.zero_exact else ""),
+           if s.arch.zero_exact else ""),
         "horizon": ds.u.shape[1] // 2,
         "input_layout": "u (H, 2) flattened row-major: v_0, omega_0, v_1, omega_1, ...",
         "architecture": s.arch.card(),
-        "zero_exact": s.zero_exact,
+        "zero_exact": s.arch.zero_exact,
         "normalisation": {"type": "bounds", "lower": LOWER.tolist(), "upper": UPPER.tolist(),
                           "formula": "x = (u - (upper+lower)/2) / ((upper-lower)/2), per channel"},
         "training": {
@@ -266,7 +290,7 @@ def plot_losses(res: FitResult, path: Path) -> None:
     ax.axhline(res.test_mse, color="k", lw=0.8, ls="--", label=f"test MSE {res.test_mse:.3g}")
     a = res.settings.arch
     ax.set(xlabel="epoch", ylabel="MSE (normalised inputs)",
-           title=f"autoencoder {a.card()['summary']}, {a.activation}" + (", zero-exact" if res.settings.zero_exact else ""))
+           title=f"autoencoder {a.card()['summary']}, {a.activation}" + (", zero-exact" if a.zero_exact else ""))
     ax.legend(fontsize=8)
     ax.grid(True, which="both", alpha=0.3)
     fig.tight_layout()

@@ -22,9 +22,9 @@ from typing import Any, Optional
 
 import numpy as np
 
+from agents.codecs.autoencoder import Architecture
 from training.dataset import Dataset
 from training.fit import FitSettings, fit
-from training.mlp import Architecture
 
 SPACE: dict[str, list[Any]] = {
     "enc_outer": [26, 30, 35],

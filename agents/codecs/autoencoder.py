@@ -17,8 +17,9 @@ on receive, sets the reduced-communication accuracy floor).
 
 from __future__ import annotations
 
+from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Callable, Optional
+from typing import Any, Callable, Mapping, Optional
 
 import numpy as np
 
@@ -45,6 +46,9 @@ def _relu(x: np.ndarray, out: np.ndarray) -> np.ndarray:
 def _tanh(x: np.ndarray, out: np.ndarray) -> np.ndarray:
     return np.tanh(x, out=out)
 
+
+#: activations a hidden layer may have (the paper's search table: sigmoid, ReLU, leaky ReLU, tanh)
+HIDDEN_ACTIVATIONS = ("tanh", "sigmoid", "relu", "leaky_relu")
 
 Activation = Optional[Callable[[np.ndarray, np.ndarray], np.ndarray]]
 #: activation names of the card -> in-place numpy functions (None: linear)
@@ -86,6 +90,84 @@ class _MLP:
         return y if self.acts[last] is None else self.acts[last](y, y)
 
 
+@dataclass(frozen=True)
+class Architecture:
+    """The one description of the autoencoder, for numpy inference here and torch training (:mod:`training.mlp`).
+
+    Layer sizes 2H - encoder... - code - decoder... - 2H (paper: 40-30-25-10 | 10-20-35-40); every
+    hidden layer has ``activation``, the code layer and the output layer are linear (paper: "the
+    last layer applies a linear activation function in all cases"). ``zero_exact`` selects the
+    corrected pair E₀, D₀ of the module docstring.
+    """
+
+    encoder: tuple[int, ...] = (30, 25)
+    code_length: int = 10
+    decoder: tuple[int, ...] = (20, 35)
+    activation: str = "tanh"
+    inputs: int = 40
+    zero_exact: bool = False
+
+    def __post_init__(self) -> None:
+        if self.activation not in HIDDEN_ACTIVATIONS:
+            raise ValueError(f"activation must be one of {HIDDEN_ACTIVATIONS}, got {self.activation!r}")
+
+    @property
+    def sizes(self) -> list[int]:
+        return [self.inputs, *self.encoder, self.code_length, *self.decoder, self.inputs]
+
+    @property
+    def encoder_layers(self) -> int:
+        return len(self.encoder) + 1
+
+    def activations(self) -> list[str]:
+        """Per layer; the code layer and the output layer are linear."""
+        n = len(self.sizes) - 1
+        return ["linear" if l in (self.encoder_layers - 1, n - 1) else self.activation for l in range(n)]
+
+    def card(self) -> dict[str, Any]:
+        """The ``architecture`` section of the model card (``zero_exact`` is a top-level card field)."""
+        s = self.sizes
+        fields = {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items() if k != "zero_exact"}
+        return {
+            **fields,
+            "encoder_layers": self.encoder_layers,
+            "layers": [{"in": s[l], "out": s[l + 1], "activation": a} for l, a in enumerate(self.activations())],
+            "summary": "-".join(map(str, s[: self.encoder_layers + 1])) + " | "
+            + "-".join(map(str, s[self.encoder_layers:])),
+        }
+
+    @classmethod
+    def from_card(cls, card: Mapping[str, Any], path: Path) -> "Architecture":
+        """The architecture a model card's ``architecture.layers`` describe, or :class:`ModelFileError`."""
+        specs = field(card, "architecture.layers", path)
+        n_enc = field(card, "architecture.encoder_layers", path)
+        if not isinstance(specs, list) or len(specs) < 2 or not isinstance(n_enc, int) or not 0 < n_enc < len(specs):
+            raise ModelFileError(f"{path}: architecture.layers/encoder_layers do not describe an encoder and a decoder")
+        specs = [s if isinstance(s, dict) else {} for s in specs]
+        for l, spec in enumerate(specs):
+            if spec.get("activation") not in ACTIVATIONS:
+                raise ModelFileError(f"{path}: architecture.layers[{l}].activation {spec.get('activation')!r} is "
+                                     f"not one of {sorted(ACTIVATIONS)}")
+            if l and spec.get("in") != specs[l - 1].get("out"):
+                raise ModelFileError(f"{path}: layer {l}: the card says {spec.get('in')}->{spec.get('out')} but "
+                                     f"the previous layer gives {specs[l - 1].get('out')} inputs")
+        sizes = [specs[0].get("in")] + [s.get("out") for s in specs]
+        if not all(isinstance(n, int) and n > 0 for n in sizes):
+            raise ModelFileError(f"{path}: architecture.layers sizes {sizes} are not positive integers")
+        hidden = {s["activation"] for l, s in enumerate(specs) if l not in (n_enc - 1, len(specs) - 1)}
+        try:
+            arch = cls(tuple(sizes[1:n_enc]), sizes[n_enc], tuple(sizes[n_enc + 1:-1]),
+                       hidden.pop() if len(hidden) == 1 else "", sizes[0], bool(card.get("zero_exact", False)))
+        except ValueError:
+            arch = None
+        if arch is None or arch.activations() != [s["activation"] for s in specs] or sizes[-1] != sizes[0]:
+            raise ModelFileError(
+                f"{path}: architecture.layers {sizes} with activations {[s['activation'] for s in specs]} is not an "
+                "autoencoder of this codec: 2H in and out, one hidden activation, linear code and output layers"
+            )
+        return arch
+
+
 class AutoencoderCodec(Codec):
     """Code = encoder(u), reconstruction = decoder(code); weights from a model card."""
 
@@ -97,9 +179,11 @@ class AutoencoderCodec(Codec):
         self.wire_dtype = np.dtype(dtype)
         if self.wire_dtype.kind != "f":
             raise CodecError(f"codec.dtype: the autoencoder sends real values, not {dtype!r}")
-        layers, n_enc = _check_layers(card, arrays, path, 2 * horizon)
+        self.arch = Architecture.from_card(card, path)
+        layers = _layers(self.arch, arrays, path, 2 * horizon)
+        n_enc = self.arch.encoder_layers
         check_bounds(card, path, lower, upper)
-        self.code_length = int(layers[n_enc - 1][0].shape[0])
+        self.code_length = self.arch.code_length
         mid, half = bounds_scaling(lower, upper, horizon)
         # fold x = (u - mid)/half into the first layer and u = mid + half*y into the last
         w0, b0, a0 = layers[0]
@@ -108,7 +192,7 @@ class AutoencoderCodec(Codec):
         layers[-1] = (wl * half[:, None], bl * half + mid, al)
         self._enc = _MLP(layers[:n_enc])
         self._dec = _MLP(layers[n_enc:])
-        self.zero_exact = bool(card.get("zero_exact", False))
+        self.zero_exact = self.arch.zero_exact
         self._c0 = np.zeros(self.code_length)
         self._d0 = np.zeros(2 * horizon)
         if self.zero_exact:  # computed by the same code path as every message, so E₀(0) == 0 exactly
@@ -147,37 +231,21 @@ class AutoencoderCodec(Codec):
         return out.reshape(self.horizon, 2)
 
 
-def _check_layers(card: dict[str, Any], arrays: dict[str, np.ndarray], path: Path,
-                  n_in: int) -> tuple[list[Layer], int]:
-    """Layers (W, b, activation) as the card describes them, each shape checked."""
-    specs = field(card, "architecture.layers", path)
-    n_enc = field(card, "architecture.encoder_layers", path)
-    if not isinstance(specs, list) or len(specs) < 2 or not isinstance(n_enc, int) or not 0 < n_enc < len(specs):
-        raise ModelFileError(f"{path}: architecture.layers/encoder_layers do not describe an encoder and a decoder")
-    expected = {f"W{l}" for l in range(len(specs))} | {f"b{l}" for l in range(len(specs))}
-    if set(arrays) != expected:
-        raise ModelFileError(f"{path}: weights hold {sorted(arrays)}, the card's {len(specs)} layers need "
-                             f"{sorted(expected)}")
-    layers: list[Layer] = []
-    width = n_in
-    for l, spec in enumerate(specs):
-        act_name = spec.get("activation") if isinstance(spec, dict) else None
-        if act_name not in ACTIVATIONS:
-            raise ModelFileError(f"{path}: architecture.layers[{l}].activation {act_name!r} is not one of "
-                                 f"{sorted(ACTIVATIONS)}")
-        w, b = arrays[f"W{l}"], arrays[f"b{l}"]
-        n_out = spec.get("out")
-        if l == 0 and spec.get("in") != n_in:
-            raise ModelFileError(f"{path}: the model takes {spec.get('in')} inputs, the scenario's candidates "
-                                 f"have {n_in} (2H with H={n_in // 2})")
-        if spec.get("in") != width or w.shape != (n_out, width) or b.shape != (n_out,):
-            raise ModelFileError(
-                f"{path}: layer {l} has W{w.shape}, b{b.shape}; the card says {spec.get('in')}->{n_out} and "
-                f"the previous layer gives {width} inputs"
-            )
-        layers.append((np.array(w, dtype=float), np.array(b, dtype=float), ACTIVATIONS[act_name]))
-        width = n_out
-    if width != n_in:
-        raise ModelFileError(f"{path}: the decoder outputs {width} values, the scenario's candidates have "
+def _layers(arch: Architecture, arrays: dict[str, np.ndarray], path: Path, n_in: int) -> list[Layer]:
+    """Layers (W, b, activation) of ``arch`` from the weights, each shape checked."""
+    if arch.inputs != n_in:
+        raise ModelFileError(f"{path}: the model takes {arch.inputs} inputs, the scenario's candidates have "
                              f"{n_in} (2H with H={n_in // 2})")
-    return layers, n_enc
+    n = len(arch.sizes) - 1
+    expected = {f"W{l}" for l in range(n)} | {f"b{l}" for l in range(n)}
+    if set(arrays) != expected:
+        raise ModelFileError(f"{path}: weights hold {sorted(arrays)}, the card's {n} layers need {sorted(expected)}")
+    layers: list[Layer] = []
+    for l, act in enumerate(arch.activations()):
+        w, b = arrays[f"W{l}"], arrays[f"b{l}"]
+        shape = (arch.sizes[l + 1], arch.sizes[l])
+        if w.shape != shape or b.shape != shape[:1]:
+            raise ModelFileError(f"{path}: layer {l} has W{w.shape}, b{b.shape}; the card's architecture "
+                                 f"needs W{shape}, b{shape[:1]}")
+        layers.append((np.array(w, dtype=float), np.array(b, dtype=float), ACTIVATIONS[act]))
+    return layers

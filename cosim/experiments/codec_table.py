@@ -99,7 +99,7 @@ def _train_one(job: tuple[str, int, int, bool, str]) -> str:
 
     data, k, epochs, zero_exact, out = job
     ds = load(Path(data), verify=False)  # verified once by the parent
-    res = fit(ds, with_arch(FitSettings(epochs=epochs, zero_exact=zero_exact), code_length=k))
+    res = fit(ds, with_arch(FitSettings(epochs=epochs), code_length=k, zero_exact=zero_exact))
     export(res, ds, Path(out), data_path=Path(data))
     return out
 
