@@ -47,6 +47,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--batch", type=int, default=256)
     f.add_argument("--lr", type=float, default=0.001482)
     f.add_argument("--optimizer", default="adam", choices=("adam", "sgd"))
+    f.add_argument("--schedule", default="constant", choices=("constant", "cosine"),
+                   help="learning rate: constant (the paper's) or cosine decay to 0 over the epochs")
+    f.add_argument("--train-fraction", type=float, default=1.0, help="share of the training scenarios to use")
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--zero-exact", action="store_true",
                    help="train and export the zero-exact pair E(u)-E(0), D(c+E(0))-D(E(0))")
@@ -74,6 +77,15 @@ def register(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--seed", type=int, default=0)
     s.add_argument("--threads", type=int, default=1)
     s.set_defaults(func=main_search)
+
+    e = tsub.add_parser("eval", help="final cost of a model on seeded random tasks of the paper's final-cost "
+                                     "experiment, beside the paper's bars")
+    e.add_argument("model", type=Path, help="autoencoder model card .json")
+    e.add_argument("--tasks", type=int, default=10, help="random tasks, N = 2..6 cycling (default 10)")
+    e.add_argument("--dtype", default="float64", choices=("float64", "float32", "float16"))
+    e.add_argument("--workers", type=int, default=2)
+    e.add_argument("--out", type=Path, help="write one row per task to this CSV")
+    e.set_defaults(func=main_eval)
 
 
 def _bar(label: str, total: int, quiet: bool):
@@ -126,20 +138,21 @@ def _check_model_out(card: Path, force: bool) -> None:
 
 
 def main_fit(args: argparse.Namespace) -> int:
+    from agents.codecs.autoencoder import Architecture
     from training.dataset import load
     from training.fit import FitSettings, export, fit
-    from training.mlp import Architecture
 
     out = args.out or Path("data") / "models" / f"autoencoder_c{args.code_length}.json"
     _check_model_out(out, args.force)
     ds = load(args.data)
     try:
         arch = Architecture(encoder=args.encoder, code_length=args.code_length, decoder=args.decoder,
-                            activation=args.activation, inputs=ds.u.shape[1])
+                            activation=args.activation, inputs=ds.u.shape[1], zero_exact=args.zero_exact)
     except ValueError as err:
         raise ConfigError(str(err)) from None
     s = FitSettings(arch=arch, epochs=args.epochs, batch=args.batch, lr=args.lr, optimizer=args.optimizer,
-                    seed=args.seed, zero_exact=args.zero_exact, threads=args.threads)
+                    schedule=args.schedule, seed=args.seed, train_fraction=args.train_fraction,
+                    threads=args.threads)
     bar = _bar("epochs", args.epochs, args.quiet)
     try:
         if bar is None:
@@ -155,7 +168,7 @@ def main_fit(args: argparse.Namespace) -> int:
     train_s = sum(h["seconds"] for h in res.history)
     per200 = train_s / max(1, args.epochs) * 200
     ok = "PASS" if per200 <= FIT_BAR_S else "FAIL"
-    print(f"{arch.card()['summary']} {arch.activation}{' zero-exact' if s.zero_exact else ''}: "
+    print(f"{arch.card()['summary']} {arch.activation}{' zero-exact' if arch.zero_exact else ''}: "
           f"{args.epochs} epochs on {res.samples['train']} samples in {train_s:.1f} s "
           f"({train_s / max(1, args.epochs):.2f} s/epoch, 200 epochs: {per200:.0f} s, bar <= {FIT_BAR_S:.0f} s: {ok})")
     print(json.dumps({"best_epoch": res.best_epoch, "train_mse": res.train_mse, "validation_mse": res.val_mse,
@@ -195,3 +208,54 @@ def main_search(args: argparse.Namespace) -> int:
     print(json.dumps(summary["best"], indent=None))
     print(f"{summary['trials']} trials in {summary['wall_time_s']:.0f} s; results: {args.out}")
     return 0
+
+
+#: the paper's final-cost table, row RC (200 random tasks, N = 2..6): average and highest final cost
+PAPER_RC_AVERAGE, PAPER_RC_HIGHEST = 6.7161e-10, 4.3815e-9
+#: the paper's simulation duration by formation size (section 5.1): 200 s for N <= 4, 300 s for 5, 450 s for 6
+DURATION_BY_N = {2: 200.0, 3: 200.0, 4: 200.0, 5: 300.0, 6: 450.0}
+
+
+def eval_jobs(model: Path, tasks: int, dtype: str) -> list[tuple[str, dict]]:
+    """Seeded random tasks of the final-cost experiment (seed s, N = 2 + s % 5), all with the model's codec."""
+    from cosim.tasks import random_task
+
+    jobs = []
+    for seed in range(tasks):
+        n = 2 + seed % 5
+        doc = random_task(seed, n, extent=20.0, duration_s=DURATION_BY_N[n])
+        doc.update(engine="inproc", plant={"model": "exact_unicycle"},
+                   codec={"name": "autoencoder", "model": str(model), "dtype": dtype})
+        jobs.append((doc["name"], doc))
+    return jobs
+
+
+def main_eval(args: argparse.Namespace) -> int:
+    import csv
+
+    import numpy as np
+
+    from cosim.experiments.batch import run_batch
+
+    if args.tasks < 1 or args.workers < 1:
+        raise ConfigError("--tasks and --workers must be >= 1")
+    if not Path(args.model).is_file():
+        raise ConfigError(f"model card {str(args.model)!r} does not exist")
+    t0 = time.perf_counter()
+    outcomes = run_batch(eval_jobs(args.model, args.tasks, args.dtype), args.workers, "tasks")
+    rows = [{"task": o.label, "n": len(o.summary["agents"]), "complete": o.summary["complete"],
+             "final_cost": o.summary["final_cost"]} for o in outcomes]
+    for r in rows:
+        print(f"  {r['task']:<16} N={r['n']}  final cost {r['final_cost']:.3e}")
+    costs = np.array([r["final_cost"] for r in rows], dtype=float)
+    avg, hi = float(np.mean(costs)), float(np.max(costs))
+    print(f"{args.model} ({args.dtype}) on {len(rows)} tasks in {time.perf_counter() - t0:.0f} s: average "
+          f"{avg:.3e} (paper {PAPER_RC_AVERAGE:.3e}: {'PASS' if avg <= PAPER_RC_AVERAGE else 'FAIL'}), lowest "
+          f"{costs.min():.3e}, highest {hi:.3e} (paper {PAPER_RC_HIGHEST:.3e}: "
+          f"{'PASS' if hi <= PAPER_RC_HIGHEST else 'FAIL'})")
+    if args.out:
+        with Path(args.out).open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
+    return 0 if avg <= PAPER_RC_AVERAGE and hi <= PAPER_RC_HIGHEST else 1
