@@ -25,7 +25,7 @@ import numpy as np
 import torch
 
 from agents.codecs.autoencoder import Architecture
-from agents.codecs.modelfile import bounds_scaling, write_model
+from agents.codecs.modelfile import bounds_scaling, read_model, write_model
 from agents.settings import Bounds
 from training.dataset import Dataset
 from training.mlp import TorchAutoencoder, set_threads
@@ -51,6 +51,8 @@ class FitSettings:
     split: tuple[float, float, float] = (0.7, 0.1, 0.2)
     train_fraction: float = 1.0  # use only this share of the training scenarios (search budget)
     threads: int = 1
+    #: start from this model file's weights (same architecture) instead of torch's initialisation
+    init: Optional[str] = None
 
     def card(self) -> dict[str, Any]:
         d = asdict(self)
@@ -152,7 +154,7 @@ def fit(ds: Dataset, s: FitSettings, on_epoch: Optional[EpochCallback] = None) -
         raise ValueError(f"split {s.split} of {len(np.unique(ds.scenario))} scenarios leaves a set empty")
     x = torch.from_numpy(normalise(ds.u, horizon).astype(np.float32))
     xtr, xva, xte = x[torch.from_numpy(tr)], x[torch.from_numpy(va)], x[torch.from_numpy(te)]
-    net = TorchAutoencoder(s.arch, LOWER, UPPER, seed=s.seed)
+    net = _initial_network(s)
     opt = make_optimizer(s, net.parameters())
     sched = _schedule(s, opt)
     gen = torch.Generator().manual_seed(s.seed)
@@ -182,6 +184,19 @@ def fit(ds: Dataset, s: FitSettings, on_epoch: Optional[EpochCallback] = None) -
     res.diagnostics = _diagnostics(net, ds.u[te], horizon)
     res.wall_time_s = time.perf_counter() - t0
     return res
+
+
+def _initial_network(s: FitSettings) -> TorchAutoencoder:
+    net = TorchAutoencoder(s.arch, LOWER, UPPER, seed=s.seed)
+    if s.init is None:
+        return net
+    card, arrays = read_model(Path(s.init), "autoencoder")
+    start = TorchAutoencoder.from_model(card, arrays, dtype=torch.float32)
+    if start.arch != s.arch or not torch.equal(start.u_half, net.u_half):
+        raise ValueError(f"--init {s.init}: its architecture {start.arch} or input bounds are not the ones to "
+                         f"train, {s.arch}")
+    net.load_state_dict(start.state_dict())
+    return net
 
 
 def _physical_mse(net: TorchAutoencoder, x: torch.Tensor, horizon: int) -> tuple[float, float]:

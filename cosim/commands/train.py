@@ -50,6 +50,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     f.add_argument("--schedule", default="constant", choices=("constant", "cosine"),
                    help="learning rate: constant (the paper's) or cosine decay to 0 over the epochs")
     f.add_argument("--train-fraction", type=float, default=1.0, help="share of the training scenarios to use")
+    f.add_argument("--init", type=Path, help="start from this model card's weights (same architecture)")
     f.add_argument("--seed", type=int, default=0)
     f.add_argument("--zero-exact", action="store_true",
                    help="train and export the zero-exact pair E(u)-E(0), D(c+E(0))-D(E(0))")
@@ -152,7 +153,7 @@ def main_fit(args: argparse.Namespace) -> int:
         raise ConfigError(str(err)) from None
     s = FitSettings(arch=arch, epochs=args.epochs, batch=args.batch, lr=args.lr, optimizer=args.optimizer,
                     schedule=args.schedule, seed=args.seed, train_fraction=args.train_fraction,
-                    threads=args.threads)
+                    threads=args.threads, init=str(args.init) if args.init else None)
     bar = _bar("epochs", args.epochs, args.quiet)
     try:
         if bar is None:
