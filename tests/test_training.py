@@ -203,6 +203,16 @@ def test_train_commands_end_to_end(small, tmp_path, capsys):
                  "--quiet", "--out", str(model)]) == 0
     card = json.loads(model.read_text())
     assert card["zero_exact"] and card["architecture"]["code_length"] == 5
+    tuned = tmp_path / "tuned.json"
+    assert main(["train", "fit", "--data", str(data), "--epochs", "2", "--code-length", "5", "--zero-exact",
+                 "--init", str(model), "--schedule", "cosine", "--lr", "1e-9", "--quiet", "--out", str(tuned)]) == 0
+    start, after = np.load(model.with_suffix(".npz")), np.load(tuned.with_suffix(".npz"))
+    assert json.loads(tuned.read_text())["training"]["init"] == str(model)
+    np.testing.assert_allclose(after["W0"], start["W0"], rtol=0, atol=1e-6)  # lr 1e-9: the weights it started from
+    capsys.readouterr()
+    assert main(["train", "fit", "--data", str(data), "--epochs", "1", "--init", str(model), "--quiet",
+                 "--out", str(tmp_path / "x.json")]) == 2
+    assert "are not the ones to train" in capsys.readouterr().err  # code length 10, not zero-exact
     assert main(["train", "pca", "--data", str(data), "--out", str(tmp_path / "p.json")]) == 0
     assert main(["train", "fit", "--data", str(tmp_path / "none.parquet")]) == 2
     assert "none.parquet' does not exist" in capsys.readouterr().err

@@ -233,21 +233,24 @@ def eval_jobs(model: Path, tasks: int, dtype: str) -> list[tuple[str, dict]]:
 
 def main_eval(args: argparse.Namespace) -> int:
     import csv
+    import multiprocessing as mp
 
     import numpy as np
 
-    from cosim.experiments.batch import run_batch
+    from cosim.experiments.batch import run_one
 
     if args.tasks < 1 or args.workers < 1:
         raise ConfigError("--tasks and --workers must be >= 1")
     if not Path(args.model).is_file():
         raise ConfigError(f"model card {str(args.model)!r} does not exist")
     t0 = time.perf_counter()
-    outcomes = run_batch(eval_jobs(args.model, args.tasks, args.dtype), args.workers, "tasks")
-    rows = [{"task": o.label, "n": len(o.summary["agents"]), "complete": o.summary["complete"],
-             "final_cost": o.summary["final_cost"]} for o in outcomes]
-    for r in rows:
-        print(f"  {r['task']:<16} N={r['n']}  final cost {r['final_cost']:.3e}")
+    rows = []
+    with mp.get_context("spawn").Pool(min(args.workers, args.tasks)) as pool:  # each task printed when done
+        for o in pool.imap_unordered(run_one, eval_jobs(args.model, args.tasks, args.dtype)):
+            rows.append({"task": o.label, "n": len(o.summary["agents"]), "complete": o.summary["complete"],
+                         "final_cost": o.summary["final_cost"]})
+            print(f"  {o.label:<16} N={rows[-1]['n']}  final cost {rows[-1]['final_cost']:.3e}  "
+                  f"({time.perf_counter() - t0:.0f} s)", flush=True)
     costs = np.array([r["final_cost"] for r in rows], dtype=float)
     avg, hi = float(np.mean(costs)), float(np.max(costs))
     print(f"{args.model} ({args.dtype}) on {len(rows)} tasks in {time.perf_counter() - t0:.0f} s: average "
@@ -258,5 +261,5 @@ def main_eval(args: argparse.Namespace) -> int:
         with Path(args.out).open("w", newline="") as f:
             w = csv.DictWriter(f, fieldnames=list(rows[0]))
             w.writeheader()
-            w.writerows(rows)
+            w.writerows(sorted(rows, key=lambda r: r["task"]))
     return 0 if avg <= PAPER_RC_AVERAGE and hi <= PAPER_RC_HIGHEST else 1
