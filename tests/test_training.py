@@ -107,7 +107,8 @@ def test_torch_module_of_the_spec_and_numpy_codec_agree(tmp_path, act, zero_exac
 
 @pytest.mark.parametrize("name", ["autoencoder", "autoencoder_paper"])
 def test_shipped_models_give_the_recorded_codes_bit_for_bit(name):
-    """Codes and reconstructions recorded with the codec before the one-spec refactor (commit b9a3feb)."""
+    """Codes and reconstructions recorded with the codec before the one-spec refactor (commit b9a3feb) for
+    ``autoencoder``, and when ``autoencoder_paper`` was retrained (commit after 8474000, same codec code)."""
     ref = np.load(Path(__file__).parent / "data" / "shipped_autoencoder_codes.npz")
     codec = AutoencoderCodec.from_file(shipped("model", name, "m"), H, LOWER, UPPER)
     if str(ref[f"{name}_sha256"]) != codec.card["weights_sha256"]:

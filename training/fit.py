@@ -228,7 +228,7 @@ def _diagnostics(net: TorchAutoencoder, u_test: np.ndarray, horizon: int) -> dic
 METRICS_NOTES = {
     "*_mse": "mean squared reconstruction error over the set, normalised units (inputs scaled to [-1, 1])",
     "test_mse_physical": "the same in physical units, per channel",
-    "zero_reconstruction_max_abs": "max |decode(encode(0))| in normalised units: the offset a converged "
+    "zero_reconstruction_max_abs": "max |decode(encode(0))| in physical units (m/s, rad/s): the offset a converged "
                                    "agent's peers see instead of its zero trajectory",
     "test_samples_below_<t>, rmse_below_<t>": "test samples with max|x| < t (near-converged candidates) and "
                                               "their RMS reconstruction error (normalised units)",
