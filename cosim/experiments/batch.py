@@ -2,13 +2,13 @@
 
 Each job is a label and a raw scenario mapping; a worker validates it, runs it
 and returns a :class:`Outcome` (the summary plus the time series the plots
-need). Workers are spawned processes (the compiled cost and FMUs load per
-process); results come back in job order.
+need). The runs go through :func:`cosim.executor.run_tasks` (spawned worker
+processes; the compiled cost and FMUs load per process); results come back in
+job order.
 """
 
 from __future__ import annotations
 
-import multiprocessing as mp
 from dataclasses import dataclass
 from typing import Any
 
@@ -53,22 +53,9 @@ def run_one(job: tuple[str, dict]) -> Outcome:
 
 def run_batch(jobs: list[tuple[str, dict]], workers: int = 2, title: str = "runs") -> list[Outcome]:
     """Run every job (label, scenario mapping); a progress bar counts finished runs."""
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+    from cosim.executor import run_tasks
 
-    out: list[Outcome] = []
-    columns = (TextColumn(f"[bold]{title}[/]"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
-    with Progress(*columns) as bar:
-        task = bar.add_task("", total=len(jobs))
-        if workers <= 1 or len(jobs) == 1:
-            for job in jobs:
-                out.append(run_one(job))
-                bar.advance(task)
-        else:
-            with mp.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
-                for res in pool.imap(run_one, jobs):
-                    out.append(res)
-                    bar.advance(task)
-    return out
+    return run_tasks(run_one, jobs, workers=workers, title=title)
 
 
 def fmt(x: Any, spec: str = ".2e") -> str:

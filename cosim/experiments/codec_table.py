@@ -19,7 +19,6 @@ import argparse
 import csv
 import json
 import math
-import multiprocessing as mp
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +27,7 @@ from typing import Any, Optional
 import numpy as np
 
 from cosim.config import ConfigError
+from cosim.executor import run_tasks
 from cosim.outputs import mark_directory
 
 LENGTHS = (3, 5, 8, 10, 15)
@@ -123,9 +123,8 @@ def ensure_models(args: argparse.Namespace, lengths: list[int], variants: list[s
         print(f"training autoencoders {todo}: {args.epochs} epochs each, {args.workers} workers")
         t0 = time.perf_counter()
         jobs = [(str(args.data), k, args.epochs, VARIANTS[v], str(paths[f"{v}{k}"])) for v, k in todo]
-        with mp.get_context("spawn").Pool(min(args.workers, len(jobs))) as pool:
-            for out in pool.imap_unordered(_train_one, jobs):
-                print(f"  {out} ({time.perf_counter() - t0:.0f} s)")
+        run_tasks(_train_one, jobs, workers=args.workers, title="training",
+                  on_result=lambda _, out: print(f"  {out} ({time.perf_counter() - t0:.0f} s)"))
     return paths
 
 
@@ -168,8 +167,6 @@ def _check_out(out: Path) -> None:
 
 
 def main(args: argparse.Namespace) -> int:
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
     t0 = time.perf_counter()
     try:
         lengths = [int(x) for x in args.lengths.split(",") if x.strip()]
@@ -184,13 +181,7 @@ def main(args: argparse.Namespace) -> int:
     rows = codec_rows(paths, lengths, variants)
     docs = task_docs(args.tasks)
     jobs = [(d, r.codec) for r in rows for d in docs]
-    results: list[dict[str, Any]] = []
-    with Progress(TextColumn("[bold]closed-loop runs[/]"), BarColumn(), MofNCompleteColumn(),
-                  TimeElapsedColumn()) as bar, mp.get_context("spawn").Pool(args.workers) as pool:
-        task = bar.add_task("", total=len(jobs))
-        for res in pool.imap(_run, jobs, chunksize=2):
-            results.append(res)
-            bar.advance(task)
+    results = run_tasks(_run, jobs, workers=args.workers, title="closed-loop runs")
     per_run = []
     for i, res in enumerate(results):
         r = rows[i // len(docs)]

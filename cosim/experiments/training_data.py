@@ -21,10 +21,11 @@ import platform
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
-from typing import Any, Callable, Iterator, Optional
+from typing import Any, Callable, Optional
 
 import numpy as np
 
+from cosim.executor import run_tasks
 from training.dataset import HORIZON, U_COLUMNS, Dataset, DatasetError, content_hash, save
 
 
@@ -98,23 +99,14 @@ def generate(recipe: Recipe, out: Path, workers: int = 2, chunk: int = 10,
     d = asdict(recipe)
     jobs = [(d, list(range(a, min(a + chunk, recipe.scenarios)))) for a in range(0, recipe.scenarios, chunk)]
     results: dict[int, tuple] = {}
-    done = 0
 
-    def collect(batches: Iterator[list[tuple[int, tuple]]]) -> None:
-        nonlocal done
-        for batch in batches:
-            for i, r in batch:
-                results[i] = r
-            done += len(batch)
-            if progress:
-                progress(done)
+    def collect(_: int, batch: list[tuple[int, tuple]]) -> None:
+        results.update(batch)
+        if progress:
+            progress(len(results))
 
-    if workers <= 1:
-        collect(map(_record_chunk, jobs))
-    else:
-        # spawn: the parent may hold threads (progress display); workers import the engine once
-        with mp.get_context("spawn").Pool(workers) as pool:
-            collect(pool.imap(_record_chunk, jobs))
+    # spawned workers (the parent may hold threads: progress display); each imports the engine once
+    run_tasks(_record_chunk, jobs, workers=workers, title=None, on_result=collect)
     order = range(recipe.scenarios)
     sizes = [len(results[i][3]) for i in order]
     scenario = np.repeat(np.arange(recipe.scenarios, dtype=np.int32), sizes)
