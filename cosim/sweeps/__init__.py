@@ -1,0 +1,1 @@
+"""Sweeps over scenario keys (``dmpc sweep``): specs, runs, plots, codec picks (docs/sweeps.md)."""
