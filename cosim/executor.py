@@ -24,10 +24,11 @@ import multiprocessing as mp
 import re
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures import as_completed as local_as_completed
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import ExitStack, contextmanager
 from typing import Any, Callable, Iterator, Optional, Sequence
 
-from dmpc.errors import InvalidInput
+from dmpc.errors import InvalidInput, RunError
 
 _LOCAL = re.compile(r"^local:([1-9][0-9]*)$")
 _TCP = re.compile(r"^tcp://[^\s:/]+:[0-9]{1,5}$")
@@ -78,6 +79,13 @@ def _futures(fn: Callable, items: Sequence, workers: int, cluster: Optional[str]
     return ((futures[f], f) for f in local_as_completed(futures))
 
 
+def _result(future: Any) -> Any:
+    try:
+        return future.result()
+    except BrokenProcessPool as err:
+        raise RunError(f"a worker process died (killed, or out of memory): {err}") from None
+
+
 def _bar(title: str):
     import rich.progress as rp
 
@@ -99,7 +107,7 @@ def run_tasks(fn: Callable[[Any], Any], items: Sequence, *, workers: int = 2, cl
         if cluster is None and (workers <= 1 or len(items) == 1):
             done: Iterator[tuple[int, Any]] = ((i, fn(item)) for i, item in enumerate(items))
         else:
-            done = ((i, f.result()) for i, f in _futures(fn, items, workers, cluster, stack))
+            done = ((i, _result(f)) for i, f in _futures(fn, items, workers, cluster, stack))
         for i, result in done:
             out[i] = result
             if on_result is not None:

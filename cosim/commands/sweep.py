@@ -25,7 +25,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("dir", nargs="?", type=Path, help="plot: the sweep directory")
     run = p.add_argument_group("running a sweep")
     run.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
-                     help="an axis: a dotted scenario key and its values (YAML; repeatable)")
+                     help="an axis: a dotted scenario key and its values (YAML; repeatable); on a spec it adds "
+                          "an axis or replaces the spec's axis of that key")
     run.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                      help="override a field of every run (repeatable)")
     run.add_argument("--repeat", type=int, default=None, help="runs per grid point, seeds drawn from the base seed")
@@ -65,10 +66,7 @@ def sweep_spec(target: str, grid: list[str], overrides: list[str], repeat: int |
     path = spec_file(target)
     if path is not None:
         spec, base = load_spec(path)
-        extra = parse_grid(grid)
-        if set(extra) & set(spec.grid):
-            raise InvalidInput(f"--grid {sorted(set(extra) & set(spec.grid))}: already an axis of {target}")
-        update = {"grid": {**spec.grid, **extra}, "set": spec.overrides + overrides}
+        update = {"grid": {**spec.grid, **parse_grid(grid)}, "set": spec.overrides + overrides}  # --grid replaces
         return spec.model_copy(update=update | ({"repeat": repeat} if repeat else {})), base
     if not grid:
         raise InvalidInput(f"dmpc sweep {target}: a base scenario needs at least one --grid KEY=V1,V2,...")

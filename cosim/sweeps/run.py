@@ -97,7 +97,7 @@ def run_point(job: tuple[str, dict, Scenario]) -> dict[str, Any]:
     worst = max((e if e is not None else float("inf")) for e in ends) if ends else None
     return {**row, "code_length": code_length, "cached": True,
             "success": bool(summary["complete"] and worst is not None and worst <= SUCCESS_TOLERANCE_M),
-            "max_final_position_error_m": worst, **flatten(summary)}
+            "max_final_position_error_m": worst, **flatten(summary), **values}  # an axis named like a field wins
 
 
 @dataclass
