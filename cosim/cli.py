@@ -27,6 +27,7 @@ COMMANDS = (
     "cosim.commands.train",
     "cosim.commands.experiment",
     "cosim.commands.sweep",
+    "cosim.commands.codec",
 )
 
 
