@@ -10,8 +10,12 @@ emulated network, plus two sweeps the paper could not run:
 - ``capacity``: a shared half-duplex medium of capacity C (100 µs airtime
   overhead per packet, unicast copy per receiver), p̄ = 10, no-wait: received
   fraction and final cost against C for FC, RC (float64 and float16 codes) and
-  the naive H = 5;
-- ``loss``: Bernoulli loss against the final cost, FC and RC, p̄ = 3, no-wait.
+  the naive H = 5 (the sweep spec ``configs/sweeps/capacity.yaml``);
+- ``loss``: Bernoulli loss against the final cost, FC and RC, p̄ = 3, no-wait
+  (``configs/sweeps/loss.yaml``).
+
+The two sweeps run as ``dmpc sweep capacity`` / ``dmpc sweep loss`` too (docs/sweeps.md:
+one Parquet table, cached runs); here they become the figures of this experiment.
 
 All runs use the inproc engine, whose in-memory bus runs the same link models
 as the DDS transport on virtual time (computation takes no time there, so
@@ -23,6 +27,7 @@ both). Writes ``table.md``, ``runs.csv``, ``capacity.png``, ``loss.png`` and
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
 import json
 import time
@@ -33,10 +38,7 @@ import yaml
 from cosim.config import ConfigError, network_mapping, scenario_file
 from cosim.experiments.batch import Outcome, fmt, markdown_table, run_batch
 
-CAPACITIES_KBPS = (500, 1000, 1500, 2000, 3000, 4000, 8000)
-LOSSES = (0.0, 0.05, 0.1, 0.2, 0.3, 0.4)
-
-#: codec cases: label -> scenario changes
+#: codec cases of the table: label -> scenario changes
 CODECS = {
     "FC": {"codec": {"name": "identity"}},
     "RC": {"codec": {"name": "autoencoder"}},
@@ -63,15 +65,37 @@ def _doc(base: dict, codec: str, iterations: int, policy: str, network: dict) ->
             "controller": {**base.get("controller", {}), "iterations": iterations, **change.get("controller", {})}}
 
 
+def _spec(part: str):
+    """The shipped sweep spec of a part and its base file (configs/sweeps/PART.yaml)."""
+    from cosim.sweeps.spec import load_spec, spec_file
+
+    return load_spec(spec_file(part))
+
+
 def _medium(capacity_kbps: float) -> dict:
-    """A shared medium of the given capacity for the candidates (poses and inputs on a link of their own:
-    the sweep isolates what the candidates' size does)."""
-    return {"name": f"medium_{capacity_kbps:g}kbps", "delay_ms": 2.0, "queue_packets": 100,
-            "mac_overhead_bytes": 38, "topics": ["candidate"],
-            "shared_medium": {"capacity_kbps": capacity_kbps, "airtime_overhead_us": 100.0}}
+    """The capacity spec's network (configs/sweeps/capacity.yaml) at capacity C: a shared medium for the
+    candidates (poses and inputs on a link of their own: the sweep isolates what the candidates' size does)."""
+    net = copy.deepcopy(_spec("capacity")[0].set["network"])
+    net["shared_medium"]["capacity_kbps"] = capacity_kbps
+    return net
 
 
-def jobs(base: dict, profile: dict, parts: list[str]) -> list[tuple[str, dict]]:
+def _spec_jobs(part: str, base_file: Path, overrides: list[str]) -> list[tuple[str, dict]]:
+    """The runs of a part's sweep spec on ``base_file``, labelled 'part|codec|p̄|policy|x'."""
+    from cosim.sweeps.spec import points
+
+    spec = _spec(part)[0]
+    spec = spec.model_copy(update={"set": spec.overrides + overrides})
+    axis = next(k for k in spec.grid if k != "codec")
+    out = []
+    for pt in points(spec, base_file):
+        s = pt.scenario
+        label = f"{part}|{pt.values['codec']}|{s.controller.iterations}|{s.policy.name}|{pt.values[axis]}"
+        out.append((label, s.model_dump(mode="json")))
+    return out
+
+
+def jobs(base: dict, profile: dict, parts: list[str], base_file: Path, overrides: list[str]) -> list[tuple[str, dict]]:
     """(label, scenario) pairs; labels are 'part|codec|p̄|policy|x'."""
     out = []
     if "table" in parts:
@@ -80,15 +104,9 @@ def jobs(base: dict, profile: dict, parts: list[str]) -> list[tuple[str, dict]]:
                 for policy in ("no-wait", "wait"):
                     out.append((f"table|{codec}|{iters}|{policy}|{profile['name']}",
                                 _doc(base, codec, iters, policy, profile)))
-    if "capacity" in parts:
-        for codec in CODECS:
-            for c in CAPACITIES_KBPS:
-                out.append((f"capacity|{codec}|10|no-wait|{c}", _doc(base, codec, 10, "no-wait", _medium(c))))
-    if "loss" in parts:
-        for codec in ("FC", "RC"):
-            for q in LOSSES:
-                net = {"name": f"bernoulli_{q:g}", "loss": {"model": "bernoulli", "rate": q}}
-                out.append((f"loss|{codec}|3|no-wait|{q}", _doc(base, codec, 3, "no-wait", net)))
+    for part in ("capacity", "loss"):
+        if part in parts:
+            out += _spec_jobs(part, base_file, overrides)
     return out
 
 
@@ -99,12 +117,14 @@ def main(args: argparse.Namespace) -> int:
     if not parts or any(p not in ("table", "capacity", "loss") for p in parts):
         raise ConfigError(f"--parts: expected a subset of table,capacity,loss, got {args.parts!r}")
     profile = network_mapping(args.profile)
-    base = yaml.safe_load(scenario_file(args.scenario).read_text())
+    base_file = scenario_file(args.scenario)
+    base = yaml.safe_load(base_file.read_text())
+    overrides = [] if args.duration is None else [f"duration_s={args.duration}"]
     if args.duration is not None:
         base["duration_s"] = args.duration
     check_directory(args.out, args.force)  # before hours of runs, not after
     t0 = time.perf_counter()
-    results = run_batch(jobs(base, profile, parts), args.workers, "network runs")
+    results = run_batch(jobs(base, profile, parts, base_file, overrides), args.workers, "network runs")
     rows = [row(r) for r in results]
     with atomic_directory(args.out, args.force) as tmp:
         write_runs(tmp / "runs.csv", rows)
