@@ -23,7 +23,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     pick = csub.add_parser("pick", help="the smallest message whose runs all meet --target under a network")
     pick.add_argument("--network", required=True, help="network profile(s), comma-separated")
     pick.add_argument("--policy", required=True, choices=("wait", "no-wait"))
-    pick.add_argument("--target", required=True, type=float, help="largest acceptable final cost J")
+    pick.add_argument("--target", required=True, type=_targets, help="largest acceptable final cost J "
+                                                                     "(comma-separated: one pick per target)")
     pick.add_argument("--sweep", type=Path, help="a sweep directory to read (default: run a small one)")
     pick.add_argument("--out", type=Path, default=Path("results") / "sweeps" / "codec_pick_run",
                       help="without --sweep: where the small sweep goes (resumed if there)")
@@ -33,6 +34,16 @@ def register(sub: argparse._SubParsersAction) -> None:
     pick.add_argument("--cluster", help="local:K or tcp://HOST:PORT (see dmpc sweep)")
     pick.add_argument("--md", type=Path, help="also write the picks as a Markdown table to this file")
     pick.set_defaults(func=main)
+
+
+def _targets(text: str) -> list[float]:
+    try:
+        values = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected final costs like 1e-8 or 1e-8,1e-12, got {text!r}") from None
+    if not values or any(not v > 0 for v in values):
+        raise argparse.ArgumentTypeError(f"expected positive final costs, got {text!r}")
+    return values
 
 
 def _profile_name(profile: str) -> str:
@@ -62,13 +73,14 @@ def main(args: argparse.Namespace) -> int:
     table = read_sweep(args.sweep)[0] if args.sweep else _small_sweep(args, profiles)
     lines = []
     for profile in profiles:
-        choice, cands = pick(table, _profile_name(profile), args.policy, args.target)
-        print(f"\n{profile}, {args.policy}, final cost <= {args.target:g}: {describe(choice)}")
-        print(cands.to_string(index=False, columns=[c for c in ("label", "bytes", "runs", "passed",
-                                                                 "worst_final_cost") if c in cands]))
-        worst = "—" if choice is None else f"{choice['worst_final_cost']:.2e}"
-        lines.append(f"| {profile} | {args.policy} | {args.target:g} | {describe(choice)} | {worst} | "
-                     f"{int(cands['meets_target'].sum())} of {len(cands)} |")
+        for target in args.target:
+            choice, cands = pick(table, _profile_name(profile), args.policy, target)
+            print(f"\n{profile}, {args.policy}, final cost <= {target:g}: {describe(choice)}")
+            print(cands.to_string(index=False, columns=[c for c in ("label", "bytes", "runs", "passed",
+                                                                     "worst_final_cost") if c in cands]))
+            worst = "—" if choice is None else f"{choice['worst_final_cost']:.2e}"
+            lines.append(f"| {profile} | {args.policy} | {target:g} | {describe(choice)} | {worst} | "
+                         f"{int(cands['meets_target'].sum())} of {len(cands)} |")
     if args.md:
         from cosim.outputs import check_file
 
