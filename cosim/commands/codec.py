@@ -85,7 +85,10 @@ def main(args: argparse.Namespace) -> int:
         from cosim.outputs import check_file
 
         path = check_file(args.md, force=True)
-        head = ("| network | policy | target J | smallest message | its worst final J | messages meeting it |\n"
+        source = args.sweep or args.out
+        head = (f"Picks of `dmpc codec pick` from the sweep `{source}` ({len(table)} runs): the smallest message "
+                "all of whose runs under the network and policy end at final J <= target.\n\n"
+                "| network | policy | target J | smallest message | its worst final J | messages meeting it |\n"
                 "|---|---|---|---|---|---|\n")
         path.parent.mkdir(parents=True, exist_ok=True)
         path.write_text(head + "\n".join(lines) + "\n")
