@@ -27,6 +27,8 @@ COMMANDS = (
     "cosim.commands.train",
     "cosim.commands.experiment",
     "cosim.commands.security",
+    "cosim.commands.sweep",
+    "cosim.commands.codec",
 )
 
 
