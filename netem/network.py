@@ -11,8 +11,10 @@ It never reads a clock.
 Per sample, in this order (the link models are :mod:`netem.links`):
 
 1. capacity: the shared medium (one FIFO server that every transmission of every
-   node occupies; unicast: one copy per receiver, multicast: one for all) or each
-   link's own bandwidth;
+   node occupies; unicast: one copy per receiver, multicast: one for all), the
+   802.11 channel of :mod:`netem.wifi` (``model: wifi``: airtime, contention,
+   retries and collisions of every station's frames, docs/channel-model.md) or
+   each link's own bandwidth;
 2. per link: event windows (an outage drops everything), loss, delay and jitter,
    with the profile's per-link overrides (``links:``) applied.
 
@@ -28,9 +30,10 @@ import itertools
 from dataclasses import dataclass
 from typing import Any, Optional
 
-from netem.links import Link, LinkStats, Medium, wire_bytes
-from netem.settings import NetworkProfile
-from netem.topology import Roster
+from netem.links import Link, LinkStats, Medium, derive_seed, packets_of, wire_bytes
+from netem.settings import NetworkProfile, WifiMedium
+from netem.topology import SIM, Roster
+from netem.wifi import WifiChannel
 
 
 @dataclass(slots=True)
@@ -53,8 +56,11 @@ class Network:
         lock-step DDS run that goes faster than real time)."""
         self.profile, self.seed, self.roster, self.dt = profile, seed, roster, dt
         self.applies = frozenset(profile.topics)
-        self.medium = (Medium(profile.shared_medium, profile.queue_packets)
-                       if profile.shared_medium is not None else None)
+        sm = profile.shared_medium
+        self.medium = Medium(sm, profile.queue_packets) if sm is not None and sm.model == "fifo" else None
+        #: the 802.11 channel (docs/channel-model.md): every agent and the simulator are stations on it
+        self.channel = (WifiChannel(sm, roster.agent_names() + [SIM], derive_seed(seed, "wifi"),
+                                    profile.queue_packets) if isinstance(sm, WifiMedium) else None)
         self._links: dict[tuple[str, str, str], Link] = {}
         self._routes: dict[tuple[str, str], list[tuple[str, Link]]] = {}  # (topic, src) -> [(dst, link)]
         self._heap: list[tuple[float, int, str, str, Any, float]] = []  # (t, order, dst, topic, item, t_send)
@@ -92,6 +98,9 @@ class Network:
         wire = self._wire.get(payload_bytes)
         if wire is None:
             wire = self._wire[payload_bytes] = wire_bytes(payload_bytes, True, self._mac)
+        if self.channel is not None:
+            self._on_air(t, t_sim, topic, src, item, payload_bytes, wire, route)
+            return
         medium = self.medium
         if medium is not None:
             first, spacing = medium.occupy(t, wire, len(route))
@@ -103,6 +112,29 @@ class Network:
                 return
         for rank, (dst, ln) in enumerate(route):
             t_d = ln.transmit(t, wire, first + rank * spacing if medium is not None else None, t_sim)
+            if t_d is not None:
+                heapq.heappush(heap, (t_d, next(order), dst, topic, item, t))
+
+    def _on_air(self, t: float, t_sim: float, topic: str, src: str, item: Any, payload_bytes: int, wire: int,
+                route: list[tuple[str, Link]]) -> None:
+        """A sample through the 802.11 channel (each of its packets, one frame or one per receiver), then per
+        link the profile's events, loss and delay from the end of its reception."""
+        packets = packets_of(payload_bytes)
+        per_packet = -(-wire // packets)
+        dsts = [dst for dst, _ in route]
+        arrivals = self.channel.transmit(t, src, per_packet, dsts, self.channel.s.multicast)
+        for _ in range(packets - 1):  # a fragmented sample arrives with its last packet, if every one does
+            more = self.channel.transmit(t, src, per_packet, dsts, self.channel.s.multicast)
+            arrivals = [None if a is None or b is None else max(a, b) for a, b in zip(arrivals, more)]
+        heap, order = self._heap, self._order
+        for (dst, ln), t_air in zip(route, arrivals):
+            if t_air is None:
+                st = ln.stats
+                st.packets += 1
+                st.wire_bytes += wire
+                st.lost += 1
+                continue
+            t_d = ln.transmit(t, wire, t_air, t_sim)
             if t_d is not None:
                 heapq.heappush(heap, (t_d, next(order), dst, topic, item, t))
 
@@ -136,4 +168,6 @@ class Network:
         out["topics"] = {t: st.as_dict() for t, st in totals.items()}
         if self.medium is not None:
             out["medium"] = {"samples": self.medium.samples, "dropped": self.medium.dropped}
+        if self.channel is not None:
+            out["medium"] = {"model": "wifi", **self.channel.stats.as_dict()}
         return out

@@ -13,9 +13,9 @@ spaces, backoff, link-layer acknowledgement).
 
 from __future__ import annotations
 
-from typing import Annotated, Literal, Optional, Union
+from typing import Annotated, Any, Literal, Optional, Union
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, model_validator
 
 _STRICT = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
@@ -89,9 +89,81 @@ class SharedMedium(BaseModel):
     """
 
     model_config = _STRICT
+    model: Literal["fifo"] = "fifo"
     capacity_kbps: float = Field(gt=0.0, description="channel capacity in kbit/s (1 kbit = 1000 bit)")
     airtime_overhead_us: float = Field(0.0, ge=0.0, description="fixed airtime per packet in µs")
     multicast: bool = Field(False, description="one transmission per sample for all receivers")
+
+
+#: PHY data rates in Mbit/s (IEEE 802.11-2020): HR/DSSS 15.4.4.3 and 16.3.1; ERP-OFDM (the Clause 17
+#: OFDM rates at 2.4 GHz, 18.1.1) Table 17-4; HT 20 MHz, one spatial stream, MCS 0-7 Table 19-27
+#: (long GI; short GI in the second tuple)
+DSSS_RATES = (1.0, 2.0, 5.5, 11.0)
+OFDM_RATES = (6.0, 9.0, 12.0, 18.0, 24.0, 36.0, 48.0, 54.0)
+HT_RATES = (6.5, 13.0, 19.5, 26.0, 39.0, 52.0, 58.5, 65.0)
+HT_RATES_SGI = (7.2, 14.4, 21.7, 28.9, 43.3, 57.8, 65.0, 72.2)
+
+
+class WifiMedium(BaseModel):
+    """An IEEE 802.11 DCF/EDCA channel at 2.4 GHz, computed from the standard (:mod:`netem.wifi`,
+    docs/channel-model.md): airtime per frame at the PHY rate, backoff, ACK and retries, collisions
+    between the stations that contend, infrastructure relaying and background stations."""
+
+    model_config = _STRICT
+    model: Literal["wifi"] = "wifi"
+    standard: Literal["b", "g", "n"] = Field("g", description="802.11b (HR/DSSS), g (ERP-OFDM), n (HT, 20 MHz)")
+    data_rate_mbps: float = Field(54.0, description="PHY rate of individually addressed data frames")
+    basic_rate_mbps: float = Field(
+        6.0, description="rate of group-addressed frames (multicast, broadcast): one of the BSS basic rates"
+    )
+    short_gi: bool = Field(False, description="802.11n: 400 ns guard interval")
+    short_slot: bool = Field(True, description="g/n: 9 µs slot (false: 20 µs, a BSS with 802.11b stations)")
+    short_preamble: bool = Field(False, description="DSSS: short PPDU format (not at 1 Mbit/s)")
+    qos: bool = Field(True, description="QoS (WMM) data frames: 26-B header, AIFS and CW of AC_BE")
+    mode: Literal["adhoc", "infrastructure"] = Field(
+        "adhoc", description="stations talk directly (IBSS) or every frame goes through the access point"
+    )
+    multicast: bool = Field(
+        False, description="one group-addressed frame per sample (LCM, UDP multicast) or one unicast per reader (DDS)"
+    )
+    retry_limit: int = Field(
+        7, ge=0, le=255, description="retransmissions of a unicast frame (dot11ShortRetryLimit, default 7)"
+    )
+    background_stations: int = Field(0, ge=0, le=500, description="other stations on the channel")
+    background_load: float = Field(
+        0.0, ge=0.0, le=0.95, description="share of the airtime the background stations take"
+    )
+    background_frame_bytes: int = Field(
+        1500, ge=1, le=2304, description="MSDU size of a background frame (collision length)"
+    )
+    frame_error_rate: Probability = Field(
+        0.0, description="probability that noise or interference corrupts one attempt at one receiver"
+    )
+
+    @model_validator(mode="after")
+    def _rates(self) -> "WifiMedium":
+        data = {"b": DSSS_RATES, "g": OFDM_RATES, "n": HT_RATES_SGI if self.short_gi else HT_RATES}[self.standard]
+        if self.data_rate_mbps not in data:
+            raise ValueError(f"data_rate_mbps={self.data_rate_mbps:g} is not an 802.11{self.standard} rate "
+                             f"(one of {', '.join(f'{r:g}' for r in data)})")
+        basic = DSSS_RATES if self.standard == "b" else DSSS_RATES + OFDM_RATES
+        if self.basic_rate_mbps not in basic:
+            raise ValueError(f"basic_rate_mbps={self.basic_rate_mbps:g} is not a basic rate of 802.11"
+                             f"{self.standard} (one of {', '.join(f'{r:g}' for r in basic)})")
+        if self.short_preamble and self.standard == "b" and self.data_rate_mbps == 1.0:
+            raise ValueError("short_preamble: 1 Mbit/s has only the long PPDU format (IEEE 802.11 16.2.2.3)")
+        if self.background_load > 0.0 and self.background_stations == 0:
+            raise ValueError("background_load > 0 needs background_stations > 0")
+        return self
+
+
+def _medium_model(v: Any) -> str:
+    return (v.get("model", "fifo") if isinstance(v, dict) else getattr(v, "model", "fifo"))
+
+
+#: ``shared_medium:`` is a FIFO server (``model: fifo``, the default) or the 802.11 channel (``model: wifi``)
+MediumSettings = Annotated[Union[Annotated[SharedMedium, Tag("fifo")], Annotated[WifiMedium, Tag("wifi")]],
+                           Discriminator(_medium_model)]
 
 
 Topic = Literal["pose", "candidate", "input"]
@@ -171,8 +243,8 @@ class NetworkProfile(BaseModel):
     queue_packets: Optional[int] = Field(
         None, ge=1, description="packets that may wait for the link/medium; more are dropped (None: unlimited)"
     )
-    shared_medium: Optional[SharedMedium] = Field(
-        None, description="one shared half-duplex channel instead of per-link bandwidth"
+    shared_medium: Optional[MediumSettings] = Field(
+        None, description="one shared half-duplex channel instead of per-link bandwidth (model: fifo | wifi)"
     )
     mac_overhead_bytes: int = Field(0, ge=0, description="link-layer bytes added to every packet")
     topics: tuple[Topic, ...] = Field(
@@ -190,6 +262,8 @@ class NetworkProfile(BaseModel):
     def _one_capacity(self) -> "NetworkProfile":
         if self.shared_medium is not None and self.bandwidth_kbps is not None:
             raise ValueError("give either bandwidth_kbps (per link) or shared_medium, not both")
+        if isinstance(self.shared_medium, WifiMedium) and self.mac_overhead_bytes:
+            raise ValueError("mac_overhead_bytes: the wifi medium adds the 802.11 framing itself; leave it 0")
         return self
 
     @property
