@@ -10,7 +10,7 @@ install: $(STAMP)
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
-	$(BIN)/pip install -q -e '.[train,fmu,dev]'
+	$(BIN)/pip install -q -e '.[train,fmu,dev,ns3]'
 	touch $(STAMP)
 
 # plant FMUs from fmus/*.mo; `dmpc fmu build` itself also skips models whose inputs are unchanged

@@ -24,6 +24,7 @@ from typing import Any, Callable, Optional
 from dmpc.errors import RunError
 from netem.io import Loop, Send
 from netem.network import Network
+from netem.settings import NetworkProfile
 from netem.topology import Roster
 from netem.wire import payload_size
 
@@ -33,6 +34,16 @@ Tap = Callable[[str, str, Any], None]
 
 #: a loop that polls this often in a row, at one instant, without waiting, would never let time pass
 MAX_IDLE_POLLS = 100_000
+
+
+def make_network(profile: NetworkProfile, seed: int, roster: Roster, dt: float):
+    """The network a bus drives: netem's own models, or ns-3's channel (``backend: ns3``,
+    :class:`netem.ns3_backend.Ns3Network`, same interface; close it after the run)."""
+    if profile.backend == "ns3":
+        from netem.ns3_backend import Ns3Network
+
+        return Ns3Network(profile, seed, roster, dt)
+    return Network(profile, seed, roster, dt)
 
 
 class BusDeadlock(RunError):

@@ -225,6 +225,25 @@ class LinkEvent(LinkSelector):
         return self
 
 
+Point = tuple[float, float]
+
+
+class Ns3Settings(BaseModel):
+    """Where the stations stand in ns-3 (``backend: ns3``, docs/ns3-backend.md): robot i's station at
+    ``scale`` · (x_i, y_i) + ``offset`` (metres), moved with every pose the simulator publishes; the
+    simulator's station, the access point or background sink and the background stations near it."""
+
+    model_config = _STRICT
+    scale: float = Field(1.0, gt=0.0, description="radio metres per metre of the robots' plane")
+    offset: Point = Field((0.0, 0.0), description="radio position of the robots' origin, m")
+    sim_position: Point = Field((0.0, 0.0), description="the simulator's station (and the AP or sink), m")
+    background_radius_m: float = Field(5.0, gt=0.0, description="background stations on a circle this wide")
+    # ns-3's LogDistancePropagationLossModel and YansWifiPhy defaults (ns-3.44 attribute defaults)
+    path_loss_exponent: float = Field(3.0, gt=0.0, description="log-distance path-loss exponent")
+    reference_loss_db: float = Field(46.6777, description="path loss at 1 m, dB (Friis at 2.4 GHz)")
+    tx_power_dbm: float = Field(16.0206, description="transmit power of every station, dBm")
+
+
 class NetworkProfile(BaseModel):
     """How the emulated network treats every message (ideal: lossless, no delay)."""
 
@@ -257,6 +276,10 @@ class NetworkProfile(BaseModel):
     )
     links: tuple[LinkOverride, ...] = Field((), description="per-robot or per-pair conditions")
     events: tuple[LinkEvent, ...] = Field((), description="windows of time in which links change")
+    backend: Literal["analytic", "ns3"] = Field(
+        "analytic", description="who computes the channel: netem's models, or ns-3's 802.11 (inproc engine)"
+    )
+    ns3: Ns3Settings = Field(Ns3Settings(), description="station geometry of the ns3 backend")
 
     @model_validator(mode="after")
     def _one_capacity(self) -> "NetworkProfile":
@@ -264,6 +287,8 @@ class NetworkProfile(BaseModel):
             raise ValueError("give either bandwidth_kbps (per link) or shared_medium, not both")
         if isinstance(self.shared_medium, WifiMedium) and self.mac_overhead_bytes:
             raise ValueError("mac_overhead_bytes: the wifi medium adds the 802.11 framing itself; leave it 0")
+        if self.backend == "ns3" and not isinstance(self.shared_medium, WifiMedium):
+            raise ValueError("backend: ns3 simulates an 802.11 channel: give shared_medium: {model: wifi, ...}")
         return self
 
     @property

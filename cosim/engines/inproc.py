@@ -22,9 +22,8 @@ from cosim.plants import make_plant
 from cosim.record import RunRecord
 from cosim.wiring import initial_poses, make_agent_loop, make_simulator
 from dmpc.errors import RunError
-from netem.bus import VirtualBus
+from netem.bus import VirtualBus, make_network
 from netem.messages import Candidate
-from netem.network import Network
 from netem.topology import Roster
 
 Progress = Callable[[int], None]
@@ -38,7 +37,7 @@ def run_inproc(s: Scenario, progress: Optional[Progress] = None, tap: Optional[T
     message as it is sent (the training-data recorder).
     """
     roster = Roster(s.n, recorders=0)
-    network = None if s.network.is_ideal else Network(s.network, s.seed, roster, s.controller.dt)
+    network = None if s.network.is_ideal else make_network(s.network, s.seed, roster, s.controller.dt)
     bus = VirtualBus(roster, network)
     if tap is not None:
         bus.taps.append(lambda topic, src, msg: tap(msg) if topic == "candidate" else None)
@@ -58,6 +57,8 @@ def run_inproc(s: Scenario, progress: Optional[Progress] = None, tap: Optional[T
         rec.error = "interrupted"
     finally:
         plant.close()
+        if network is not None and hasattr(network, "close"):  # ns-3's simulator is one per process
+            network.close()
         rec.wall_time_s = time.perf_counter() - t0
     res = sim.result
     rec.poses, rec.inputs, rec.costs, rec.steps_done = res.poses, res.inputs, res.costs, res.steps_done
