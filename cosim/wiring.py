@@ -57,10 +57,10 @@ def make_agent_loop(s: Scenario, i: int, now: Clock, start_bound_s: float = 0.0)
         iterations=s.controller.iterations, first_pose_timeout_s=start_bound_s + step_bound_s(s),
         pose_timeout_s=step_bound_s(s), linger_s=step_bound_s(s),
         # while waiting for the next poses, re-send only what someone may be stuck on:
-        # lock-step, the simulator waits for every input (realtime: it holds the last one);
-        # with "wait", a peer waits for our last candidate (no-wait peers have deadlines)
+        # lock-step and realtime-wait, the simulator waits for every input (realtime: it holds the
+        # last one); with "wait", a peer waits for our last candidate (no-wait peers have deadlines)
         resend_s=(s.policy.resend_ms / 1e3) if net.can_lose else None,
-        resend_input="input" in net.topics and s.pacing == "lockstep",
+        resend_input="input" in net.topics and s.pacing != "realtime",
         resend_candidate="candidate" in net.topics and s.policy.name == "wait",
     )
 

@@ -256,7 +256,8 @@ class WifiStats:
     failed: int = 0  # unicast frames that exhausted the retry limit
     errors: int = 0  # group-addressed receptions corrupted by noise (per receiver)
     queue_dropped: int = 0
-    airtime_s: float = 0.0
+    airtime_s: float = 0.0  # channel time charged to the foreground frames
+    until_s: float = 0.0  # when the last frame ends
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -375,6 +376,7 @@ class WifiChannel:
         st.frames += 1
         st.attempts += attempts
         st.airtime_s += end - start
+        st.until_s = end
         return (end - tail if ok else None), end
 
     def _group(self, t: float, src: str, ip_bytes: int, dsts: list[str]) -> list[Optional[float]]:
