@@ -340,20 +340,20 @@ class WifiChannel:
         starts = self._starts[src]
         while starts and starts[0] <= t:
             starts.popleft()
-        return len(starts) + (1 if self.busy[src] > t else 0) > self.queue_packets
+        return len(starts) >= self.queue_packets
 
     def _frame(self, t: float, src: str, ip_bytes: int, group: bool) -> tuple[Optional[float], float]:
-        """Serve one DATA frame of ``src`` offered at t: (end of its successful DATA or None, the time the
-        medium is free again). A group-addressed frame is never retried: None means it collided."""
+        """Serve one DATA frame of ``src`` offered at t: (end of its successful DATA or None, the end of its
+        exchange, ACK included). A group-addressed frame is never retried: None means it collided."""
         st = self.stats
         if self.queue_packets is not None and self._queue_full(t, src):
             st.queue_dropped += 1
-            return None, self.free
+            return None, t
         start = t if t > self.free else self.free
         busy = self.busy
-        others = 0
+        others = 0  # stations with a frame not yet through when this one is offered: its contenders
         for name in self.stations:
-            if name != src and busy[name] > start:
+            if name != src and busy[name] > t:
                 others += 1
         probs, times, tail = self.table(ip_bytes, group)
         p, a = probs[others], times[others]
@@ -410,13 +410,14 @@ class WifiChannel:
             for _ in dsts:
                 out.append(self._frame(t, src, payload_bytes, False)[0])
             return out
+        # the AP relays a frame once its uplink exchange (ACK included) is over
         if multicast:
-            up, _ = self._frame(t, src, payload_bytes, False)
+            up, done = self._frame(t, src, payload_bytes, False)
             if up is None:
                 return [None] * len(dsts)
-            return self._group(up, self.AP, payload_bytes, dsts)
+            return self._group(done, self.AP, payload_bytes, dsts)
         out = []
         for _ in dsts:
-            up, _ = self._frame(t, src, payload_bytes, False)
-            out.append(None if up is None else self._frame(up, self.AP, payload_bytes, False)[0])
+            up, done = self._frame(t, src, payload_bytes, False)
+            out.append(None if up is None else self._frame(done, self.AP, payload_bytes, False)[0])
         return out
