@@ -83,6 +83,8 @@ class Scenario(BaseModel):
                 f"robots has {len(self.robots)} entries but formation.offsets has "
                 f"{len(self.formation.offsets)}: one offset per robot"
             )
+        if self.engine == "dds" and self.network.backend == "ns3":
+            raise ValueError("network.backend: ns3 runs on engine: inproc only (docs/ns3-backend.md)")
         c = self.controller
         if c.dt < MIN_DT_S:
             raise ValueError(f"controller.dt={c.dt:g} s is below the smallest supported step {MIN_DT_S:g} s")

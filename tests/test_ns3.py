@@ -10,7 +10,7 @@ import math
 
 import pytest
 
-from cosim.config import validate_scenario
+from cosim.config import ConfigError, validate_scenario
 from cosim.engines.inproc import run_inproc
 from cosim.summary import summarise
 from netem.messages import Candidate, Pose
@@ -97,3 +97,10 @@ def test_quick_validation_points_meet_the_bars():
         assert row["delivery_ok"], row
         assert row["median_ms_ok"] and row["p95_ms_ok"], row
         assert math.isfinite(row["ns3_median_ms"]) and row["ns3_median_ms"] > 0.5  # 6 Mbit/s: ~0.3 ms per frame
+
+
+def test_ns3_backend_is_inproc_only():
+    """The DDS engine's medium relay runs the analytic channel: asking it for ns-3 is a config error."""
+    doc = scenario_doc("paper_example_n2", engine="dds", network=GOOD_WIFI)
+    with pytest.raises(ConfigError, match="inproc only"):
+        validate_scenario(doc)

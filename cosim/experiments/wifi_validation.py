@@ -33,18 +33,22 @@ from cosim.experiments.batch import fmt, markdown_table
 DELIVERY_PP, LATENCY_REL = 5.0, 0.20
 
 BASE: dict[str, Any] = {"stations": 4, "payload": 120, "rate_hz": 40.0, "standard": "g", "phy_mbps": 54.0,
-                        "multicast": False, "background": 0.0}
+                        "multicast": False, "background": 0.0, "mode": "adhoc", "basic_mbps": 6.0}
 #: one factor at a time around BASE, then corners
 VARIATIONS: list[dict[str, Any]] = (
     [{"stations": n} for n in (2, 3, 5, 6)]
     + [{"payload": p} for p in (20, 60, 200, 320)]
     + [{"rate_hz": r} for r in (10.0, 100.0, 200.0)]
     + [{"phy_mbps": r} for r in (6.0, 12.0, 24.0)]
-    + [{"standard": "b", "phy_mbps": 11.0}, {"standard": "n", "phy_mbps": 65.0}]
+    + [{"standard": "b", "phy_mbps": 11.0, "basic_mbps": 1.0}, {"standard": "n", "phy_mbps": 65.0}]
     + [{"multicast": True}, {"multicast": True, "stations": 6, "rate_hz": 200.0}]
     + [{"background": b} for b in (0.2, 0.5)]
     + [{"stations": 6, "payload": 320, "rate_hz": 200.0}, {"stations": 6, "payload": 320, "rate_hz": 200.0,
                                                            "phy_mbps": 12.0}]
+    + [{"mode": "infrastructure"}, {"mode": "infrastructure", "multicast": True}]
+    # the paper_wifi profile's channel (configs/networks/paper_wifi.yaml) with 4 robots + the simulator
+    + [{"stations": 5, "standard": "n", "phy_mbps": 65.0, "basic_mbps": 1.0, "mode": "infrastructure",
+        "multicast": True, "payload": 320, "rate_hz": 40.0, "background": 0.4}]
 )
 QUICK = [{}, {"multicast": True}, {"stations": 2, "payload": 20, "rate_hz": 10.0}, {"phy_mbps": 6.0}]
 
@@ -65,9 +69,8 @@ def points(quick: bool) -> list[dict[str, Any]]:
 def medium(pt: dict[str, Any]):
     from netem.settings import WifiMedium
 
-    basic = 1.0 if pt["standard"] == "b" else 6.0
-    return WifiMedium(standard=pt["standard"], data_rate_mbps=pt["phy_mbps"], basic_rate_mbps=basic,
-                      multicast=pt["multicast"], background_stations=2 if pt["background"] else 0,
+    return WifiMedium(standard=pt["standard"], data_rate_mbps=pt["phy_mbps"], basic_rate_mbps=pt["basic_mbps"],
+                      multicast=pt["multicast"], mode=pt["mode"], background_stations=4 if pt["background"] else 0,
                       background_load=pt["background"])
 
 
@@ -104,7 +107,7 @@ def run_analytic(pt: dict[str, Any], sends: list[tuple[float, int]], ip_bytes: i
 
 
 def run_ns3(pt: dict[str, Any], sends: list[tuple[float, int]], ip_bytes: int, seed: int, duration: float) -> dict:
-    from netem.ns3_backend import Ns3Channel
+    from netem.ns3_backend import WARMUP_S, Ns3Channel
     from netem.settings import Ns3Settings
 
     names = [f"s{i}" for i in range(pt["stations"])]
@@ -120,8 +123,9 @@ def run_ns3(pt: dict[str, Any], sends: list[tuple[float, int]], ip_bytes: int, s
                 for d in names:
                     if d != names[i]:
                         ch.transmit_at(t, names[i], ip_bytes, d, ident)
-        ch.ch.RunUntil(duration + 2.0 + 1.0)  # + the warm-up; frames queued at the end drain
-        lat = [a.t - 1.0 - sends[a.id][0] for a in ch.ch.arrivals]
+        ch.ch.RunUntil(WARMUP_S + duration + 2.0)  # frames queued at the end drain
+        # a station hears its own multicast back from the AP (infrastructure): not a delivery
+        lat = [a.t - WARMUP_S - sends[a.id][0] for a in ch.ch.arrivals if a.dst != sends[a.id][1]]
     finally:
         ch.close()
     return _metrics(len(sends) * (pt["stations"] - 1), lat)
@@ -148,8 +152,9 @@ def compare(pt: dict[str, Any], duration: float, seed: int = 1) -> dict[str, Any
 
 
 def _label(r: dict[str, Any]) -> str:
-    return (f"{r['stations']} st, {r['payload']} B, {r['rate_hz']:g} Hz, 802.11{r['standard']} {r['phy_mbps']:g}, "
-            f"{'multi' if r['multicast'] else 'uni'}, bg {r['background']:g}")
+    return (f"{r['stations']} st, {r['payload']} B, {r['rate_hz']:g} Hz, 802.11{r['standard']} {r['phy_mbps']:g}"
+            f"/{r['basic_mbps']:g}, {'multi' if r['multicast'] else 'uni'}, bg {r['background']:g}"
+            f"{', infra' if r['mode'] == 'infrastructure' else ''}")
 
 
 def report(rows: list[dict[str, Any]], duration: float) -> str:
