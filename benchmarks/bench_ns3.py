@@ -3,7 +3,8 @@
 The run: parallel parking, four robots, p̄ = 10, T = 200 s, full communication (FC), not
 waiting (paper tables 3 and 4), on one 802.11g profile (ad hoc, unicast per reader at
 54 Mbit/s, the candidates on the air). The ns-3 time includes compiling the channel
-(cppyy, once per process); it is printed apart. Bar: ≤ 60 s for the ns-3 run (issue 9).
+(cppyy, once per process); it is printed apart. CPU time is printed beside the wall time: on a shared
+machine the wall time is the load's. Bar: ≤ 60 s for the ns-3 run (issue 9).
 
     .venv/bin/python benchmarks/bench_ns3.py [--duration 200] [--background 0.0]
 """
@@ -28,16 +29,16 @@ def profile(backend: str, background: float) -> dict:
                               "background_stations": 2 if background else 0, "background_load": background}}
 
 
-def run(backend: str, duration: float, background: float) -> tuple[float, dict]:
+def run(backend: str, duration: float, background: float) -> tuple[float, float, dict]:
     doc = scenario_doc("parallel_parking_4", duration_s=duration, policy={"name": "no-wait"},
                        controller={"horizon": 20, "dt": 0.25, "iterations": 10},
                        network=profile(backend, background))
     s = validate_scenario(doc)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     rec = run_inproc(s)
-    wall = time.perf_counter() - t0
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     sm = summarise(rec)
-    return wall, sm if isinstance(sm, dict) else sm.__dict__
+    return wall, cpu, sm if isinstance(sm, dict) else sm.__dict__
 
 
 def main() -> int:
@@ -50,9 +51,9 @@ def main() -> int:
     compile_s = time.perf_counter() - t0
     rows = []
     for backend in ("analytic", "ns3"):
-        wall, sm = run(backend, args.duration, args.background)
+        wall, cpu, sm = run(backend, args.duration, args.background)
         rows.append((backend, wall, sm))
-        print(f"{backend:>8}: wall {wall:7.1f} s  received {sm['received_fraction']:.3f}  "
+        print(f"{backend:>8}: wall {wall:7.1f} s  cpu {cpu:7.1f} s  received {sm['received_fraction']:.3f}  "
               f"final cost {sm['final_cost']:.3e}  error {sm['error']}", flush=True)
     ns3_wall = rows[1][1]
     print(f"ns-3 channel compile (once per process): {compile_s:.1f} s")

@@ -52,13 +52,13 @@ def test_out_of_range_robot_loses_its_messages():
     """Robot 1 drives away from robot 0 (its station follows the published poses). By the link budget of
     the log-distance model (P_rx = P_tx - L0 - 10 n log10 d, ns-3 defaults 16.02 dBm, 46.68 dB, n = 3),
     every candidate arrives while the SNR is far above what 6 Mbit/s needs, and none once P_rx is below
-    the PHY's receive sensitivity (-101 dBm, YansWifiPhy RxSensitivity default)."""
+    the -82 dBm at which ns-3 detects a preamble (ThresholdPreambleDetectionModel MinimumRssi default)."""
     from netem.ns3_backend import Ns3Network
 
     prof = NetworkProfile.model_validate(
         {**GOOD_WIFI, "shared_medium": {"model": "wifi", "data_rate_mbps": 6.0}, "ns3": {"scale": 10.0}})
     g = prof.ns3
-    d_sensitivity = 10 ** ((g.tx_power_dbm - g.reference_loss_db + 101.0) / (10 * g.path_loss_exponent))
+    d_sensitivity = 10 ** ((g.tx_power_dbm - g.reference_loss_db + 82.0) / (10 * g.path_loss_exponent))
     # SNR of 20 dB over the thermal noise of 20 MHz (-101 dBm) plus ns-3's 7 dB noise figure
     d_good = 10 ** ((g.tx_power_dbm - g.reference_loss_db + 101.0 - 7.0 - 20.0) / (10 * g.path_loss_exponent))
     net = Ns3Network(prof, 0, Roster(2, recorders=0), dt=0.25)

@@ -151,6 +151,44 @@ def compare(pt: dict[str, Any], duration: float, seed: int = 1) -> dict[str, Any
     return row
 
 
+def range_sweep(rate_mbps: float, multicast: bool, bins_m: float = 10.0) -> dict[float, float]:
+    """Delivered fraction by distance in ns-3 (default geometry): station b drives from 5 m to 255 m away
+    from station a at 10 m/s while a sends 200-B datagrams at 100 Hz (802.11g)."""
+    from netem.ns3_backend import WARMUP_S, Ns3Channel
+    from netem.settings import Ns3Settings, WifiMedium
+
+    w = WifiMedium(standard="g", data_rate_mbps=rate_mbps, basic_rate_mbps=6.0, multicast=multicast)
+    ch = Ns3Channel(w, ["a", "b"], 1, None, Ns3Settings(), {"a": (0.0, 0.0), "b": (5.0, 0.0)})
+    dist = []
+    try:
+        ch.ch.stopOnRx = False
+        for step in range(250):
+            d, t = 5.0 + step, 0.1 * step
+            ch.move(t, "b", d, 0.0)
+            for j in range(10):
+                ch.transmit_at(t + 0.005 + 0.009 * j, "a", 200, None if multicast else "b", len(dist))
+                dist.append(d)
+        ch.ch.RunUntil(WARMUP_S + 26.0)
+        got = {a.id for a in ch.ch.arrivals}
+    finally:
+        ch.close()
+    sums: dict[float, list[int]] = {}
+    for i, d in enumerate(dist):
+        s = sums.setdefault(bins_m * (d // bins_m), [0, 0])
+        s[0] += 1
+        s[1] += i in got
+    return {b: n_got / n for b, (n, n_got) in sorted(sums.items())}
+
+
+def range_report(sweeps: dict[str, dict[float, float]]) -> str:
+    bins = sorted(next(iter(sweeps.values())))
+    header = ["distance m"] + list(sweeps)
+    body = [[f"{b:g}-{b + 10:g}"] + [fmt(sw[b], ".2f") for sw in sweeps.values()] for b in bins if b <= 100]
+    return ("# Radio range of the ns-3 backend's default geometry\n\nDelivered fraction by distance (log-distance "
+            "path loss, exponent 3, 46.68 dB at 1 m, 16.02 dBm; docs/ns3-backend.md); beyond 100 m nothing "
+            "arrives.\n\n" + markdown_table(header, body))
+
+
 def _label(r: dict[str, Any]) -> str:
     return (f"{r['stations']} st, {r['payload']} B, {r['rate_hz']:g} Hz, 802.11{r['standard']} {r['phy_mbps']:g}"
             f"/{r['basic_mbps']:g}, {'multi' if r['multicast'] else 'uni'}, bg {r['background']:g}"
@@ -233,6 +271,9 @@ def main(args: argparse.Namespace) -> int:
             w.writeheader()
             w.writerows(rows)
         (tmp / "table.md").write_text(report(rows, duration))
+        if not args.quick:
+            sweeps = {"6 Mbit/s broadcast": range_sweep(6.0, True), "54 Mbit/s unicast": range_sweep(54.0, False)}
+            (tmp / "range.md").write_text(range_report(sweeps))
         plot(tmp / "agreement.png", rows)
         meta = {"points": len(rows), "duration_s": duration, "quick": args.quick,
                 "wall_time_s": time.perf_counter() - t0}
