@@ -31,6 +31,8 @@ from cosim.experiments.batch import fmt, markdown_table
 
 #: the bars of issue 9: delivery within 5 percentage points, latencies within 20 %
 DELIVERY_PP, LATENCY_REL = 5.0, 0.20
+#: after the last send both models get this long to deliver (a saturated queue is cut off here in both)
+DRAIN_S = 2.0
 
 BASE: dict[str, Any] = {"stations": 4, "payload": 120, "rate_hz": 40.0, "standard": "g", "phy_mbps": 54.0,
                         "multicast": False, "background": 0.0, "mode": "adhoc", "basic_mbps": 6.0}
@@ -94,7 +96,8 @@ def _metrics(sent: int, latencies: list[float]) -> dict[str, Optional[float]]:
             "p95_ms": float(np.percentile(lat, 95)) * 1e3 if len(lat) else None}
 
 
-def run_analytic(pt: dict[str, Any], sends: list[tuple[float, int]], ip_bytes: int, seed: int) -> dict:
+def run_analytic(pt: dict[str, Any], sends: list[tuple[float, int]], ip_bytes: int, seed: int,
+                 duration: float) -> dict:
     from netem.wifi import WifiChannel
 
     names = [f"s{i}" for i in range(pt["stations"])]
@@ -102,7 +105,8 @@ def run_analytic(pt: dict[str, Any], sends: list[tuple[float, int]], ip_bytes: i
     lat = []
     for t, i in sends:
         dsts = [d for d in names if d != names[i]]
-        lat += [a - t for a in ch.transmit(t, names[i], ip_bytes, dsts, pt["multicast"]) if a is not None]
+        lat += [a - t for a in ch.transmit(t, names[i], ip_bytes, dsts, pt["multicast"])
+                if a is not None and a <= duration + DRAIN_S]
     return _metrics(len(sends) * (pt["stations"] - 1), lat)
 
 
@@ -123,7 +127,7 @@ def run_ns3(pt: dict[str, Any], sends: list[tuple[float, int]], ip_bytes: int, s
                 for d in names:
                     if d != names[i]:
                         ch.transmit_at(t, names[i], ip_bytes, d, ident)
-        ch.ch.RunUntil(WARMUP_S + duration + 2.0)  # frames queued at the end drain
+        ch.ch.RunUntil(WARMUP_S + duration + DRAIN_S)
         # a station hears its own multicast back from the AP (infrastructure): not a delivery
         lat = [a.t - WARMUP_S - sends[a.id][0] for a in ch.ch.arrivals if a.dst != sends[a.id][1]]
     finally:
@@ -137,7 +141,7 @@ def compare(pt: dict[str, Any], duration: float, seed: int = 1) -> dict[str, Any
 
     sends = traffic(pt, duration, seed)
     ip_bytes = wire_bytes(pt["payload"], True, 0)
-    a = run_analytic(pt, sends, ip_bytes, seed)
+    a = run_analytic(pt, sends, ip_bytes, seed, duration)
     n = run_ns3(pt, sends, ip_bytes, seed, duration)
     row = {**pt, "ip_bytes": ip_bytes, "samples": len(sends)}
     for key in ("delivery", "median_ms", "p95_ms"):
