@@ -91,12 +91,13 @@ def test_quick_validation_points_meet_the_bars():
     median and p95 latency. The other points are reported there, not hidden."""
     from cosim.experiments.wifi_validation import BASE, compare
 
-    for change in ({"phy_mbps": 6.0}, {"phy_mbps": 6.0, "stations": 3}):
+    for change in ({"phy_mbps": 6.0}, {"standard": "b", "phy_mbps": 11.0, "basic_mbps": 1.0}):
         row = compare({**BASE, **change}, duration=1.0)
         assert row["samples"] > 100
         assert row["delivery_ok"], row
         assert row["median_ms_ok"] and row["p95_ms_ok"], row
-        assert math.isfinite(row["ns3_median_ms"]) and row["ns3_median_ms"] > 0.5  # 6 Mbit/s: ~0.3 ms per frame
+        # three copies per sample at 6 or 11 Mbit/s: ~0.3-1 ms per frame exchange
+        assert math.isfinite(row["ns3_median_ms"]) and row["ns3_median_ms"] > 0.5
 
 
 def test_ns3_backend_is_inproc_only():
