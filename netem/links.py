@@ -233,9 +233,10 @@ class Link:
         st = self.stats
         st.packets += 1
         st.wire_bytes += wire
-        if self._pass and t_sent is None:
+        if self._pass:  # (after a shared medium: from the end of the packet's transmission)
             st.delivered += 1
-            t = t_send if t_send > self.last else self.last
+            t = t_send if t_sent is None or t_sent < t_send else t_sent
+            t = t if t > self.last else self.last
             self.last = t
             st.latency_sum_s += t - t_send
             return t

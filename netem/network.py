@@ -169,5 +169,5 @@ class Network:
         if self.medium is not None:
             out["medium"] = {"samples": self.medium.samples, "dropped": self.medium.dropped}
         if self.channel is not None:
-            out["medium"] = {"model": "wifi", **self.channel.stats.as_dict()}
+            out["medium"] = {"model": "wifi", **self.channel.stats_dict()}
         return out

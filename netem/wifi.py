@@ -257,7 +257,6 @@ class WifiStats:
     errors: int = 0  # group-addressed receptions corrupted by noise (per receiver)
     queue_dropped: int = 0
     airtime_s: float = 0.0  # channel time charged to the foreground frames
-    until_s: float = 0.0  # when the last frame ends
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -285,8 +284,13 @@ class WifiChannel:
         self.stretch = 1.0 / (1.0 - params.background_load)
         self._weights = self._background_weights()
         self._fixed: dict[tuple[int, int, bool], Contention] = {}
-        self._tables: dict[tuple[int, bool], tuple[list[float], list[float], float]] = {}
+        self._tables: dict[tuple[int, bool], tuple] = {}
+        self._retries = params.retry_limit
         self.stats = WifiStats()
+
+    def stats_dict(self) -> dict:
+        """The counts, and when the last frame ends (the channel's busy share is airtime_s / until_s)."""
+        return {**self.stats.as_dict(), "until_s": max(self.free, 0.0)}
 
     # -- the precomputed per-size tables ---------------------------------------------------------------
     def _background_weights(self) -> list[tuple[int, float]]:
@@ -312,9 +316,10 @@ class WifiChannel:
                                                     self.s.retry_limit, self.s.frame_error_rate)
         return c
 
-    def table(self, ip_bytes: int, group: bool) -> tuple[list[float], list[float], float]:
-        """(collision probability, channel time per attempt in s) by the number of other foreground stations
-        contending, and the time from the end of DATA to the end of the exchange (s)."""
+    def table(self, ip_bytes: int, group: bool) -> tuple[list[float], list[float], float, list[float]]:
+        """By the number of other foreground stations contending: the collision probability and the channel
+        time per attempt (s); the time from the end of DATA to the end of the exchange (s); by contenders
+        again, the probability that an attempt gets through (no collision, no error)."""
         key = (ip_bytes, group)
         tab = self._tables.get(key)
         if tab is not None:
@@ -332,11 +337,13 @@ class WifiChannel:
             probs.append(p)
             times.append(a * self.stretch * 1e-6)
         tail = 0.0 if group else (SIFS_US + phy.ack_us()) * 1e-6
-        tab = self._tables[key] = (probs, times, tail)
+        first_ok = [(1.0 - p) * (1.0 - self.s.frame_error_rate) for p in probs]
+        tab = self._tables[key] = (probs, times, tail, first_ok)
         return tab
 
     # -- one frame ---------------------------------------------------------------------------------------
     def _queue_full(self, t: float, src: str) -> bool:
+        """Whether ``queue_packets`` frames of ``src`` wait (not started) at t; forgets the started ones."""
         starts = self._starts[src]
         while starts and starts[0] <= t:
             starts.popleft()
@@ -349,35 +356,74 @@ class WifiChannel:
         if self.queue_packets is not None and self._queue_full(t, src):
             st.queue_dropped += 1
             return None, t
-        start = t if t > self.free else self.free
+        free = self.free
+        start = t if t > free else free
         busy = self.busy
         others = 0  # stations with a frame not yet through when this one is offered: its contenders
-        for name in self.stations:
-            if name != src and busy[name] > t:
-                others += 1
-        probs, times, tail = self.table(ip_bytes, group)
-        p, a = probs[others], times[others]
-        rng = self.rng
+        if free > t:  # (on an idle medium nobody has one)
+            for name, until in busy.items():
+                if until > t and name != src:
+                    others += 1
+        tab = self._tables.get((ip_bytes, group)) or self.table(ip_bytes, group)
+        u = self.rng.random()
         if group:
-            attempts, ok = 1, rng.random() >= p
+            attempts, ok = 1, u >= tab[0][others]
             if not ok:
                 st.collisions += 1
+        elif u < tab[3][others]:  # the first attempt went through (the common case: no logarithm)
+            attempts, ok = 1, True
         else:
-            fails = _failures(1.0 - (1.0 - p) * (1.0 - self.s.frame_error_rate), rng.random())
-            ok = fails <= self.s.retry_limit
-            attempts = fails + 1 if ok else self.s.retry_limit + 1
+            fails = _failures(1.0 - tab[3][others], u)
+            ok = fails <= self._retries
+            attempts = fails + 1 if ok else self._retries + 1
             st.retries += attempts - 1
             if not ok:
                 st.failed += 1
-        end = start + attempts * a
+        end = start + attempts * tab[1][others]
         if self.queue_packets is not None and start > t:
             self._starts[src].append(start)
         self.free = busy[src] = end
         st.frames += 1
         st.attempts += attempts
         st.airtime_s += end - start
-        st.until_s = end
-        return (end - tail if ok else None), end
+        return (end - tab[2] if ok else None), end
+
+    def _copies(self, t: float, src: str, ip_bytes: int, n: int) -> list[Optional[float]]:
+        """``n`` unicast frames of ``src`` offered at t, back to back: :meth:`_frame` n times (they see the same
+        contenders: the sender's own frames do not count), without its per-call overhead."""
+        first, end = self._frame(t, src, ip_bytes, False)
+        out = [first]
+        if n == 1:
+            return out
+        others = sum(1 for name, until in self.busy.items() if until > t and name != src)
+        probs, times, tail, first_ok = self._tables[(ip_bytes, False)]
+        a, ok1, rng, st, retries = times[others], first_ok[others], self.rng, self.stats, self._retries
+        limit = self.queue_packets
+        starts = self._starts[src] if limit is not None else None
+        for _ in range(n - 1):
+            if starts is not None:
+                if len(starts) >= limit:  # (pruned to time t by the first copy's _frame)
+                    st.queue_dropped += 1
+                    out.append(None)
+                    continue
+                if end > t:
+                    starts.append(end)
+            u = rng.random()
+            if u < ok1:
+                attempts, ok = 1, True
+            else:
+                fails = _failures(1.0 - ok1, u)
+                ok = fails <= retries
+                attempts = fails + 1 if ok else retries + 1
+                st.retries += attempts - 1
+                st.failed += not ok
+            start, end = end, end + attempts * a
+            out.append(end - tail if ok else None)
+            st.frames += 1
+            st.attempts += attempts
+            st.airtime_s += end - start
+        self.free = self.busy[src] = end
+        return out
 
     def _group(self, t: float, src: str, ip_bytes: int, dsts: list[str]) -> list[Optional[float]]:
         """One group-addressed frame from ``src``: every receiver hears it unless it collided, each one
@@ -406,10 +452,7 @@ class WifiChannel:
         if not self.infra:
             if multicast:
                 return self._group(t, src, payload_bytes, dsts)
-            out = []
-            for _ in dsts:
-                out.append(self._frame(t, src, payload_bytes, False)[0])
-            return out
+            return self._copies(t, src, payload_bytes, len(dsts))
         # the AP relays a frame once its uplink exchange (ACK included) is over
         if multicast:
             up, done = self._frame(t, src, payload_bytes, False)
