@@ -95,9 +95,9 @@ class SharedMedium(BaseModel):
     multicast: bool = Field(False, description="one transmission per sample for all receivers")
 
 
-#: PHY data rates in Mbit/s (IEEE 802.11-2020): HR/DSSS 15.4.4.3 and 16.3.1; ERP-OFDM (the Clause 17
-#: OFDM rates at 2.4 GHz, 18.1.1) Table 17-4; HT 20 MHz, one spatial stream, MCS 0-7 Table 19-27
-#: (long GI; short GI in the second tuple)
+#: PHY data rates in Mbit/s (IEEE 802.11-2020): DSSS 1, 2 (15.1) and HR/DSSS 5.5, 11 (16.1); ERP-OFDM (the
+#: Clause 17 OFDM rates at 2.4 GHz, 18.1) Table 17-4; HT 20 MHz, one spatial stream, MCS 0-7 (Table 19-27;
+#: long GI, and the short GI in HT_RATES_SGI)
 DSSS_RATES = (1.0, 2.0, 5.5, 11.0)
 OFDM_RATES = (6.0, 9.0, 12.0, 18.0, 24.0, 36.0, 48.0, 54.0)
 HT_RATES = (6.5, 13.0, 19.5, 26.0, 39.0, 52.0, 58.5, 65.0)

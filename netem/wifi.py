@@ -4,7 +4,7 @@
 arrives at each receiver or that it is lost. It never reads a clock and every draw
 comes from its own seeded generator, so the in-process engine (virtual time), the
 DDS engine's medium relay (wall clock) and the ns-3 comparison drive the same code.
-The equations and every constant's clause of IEEE 802.11-2016 are in
+The equations and every constant's clause of IEEE 802.11-2020 are in
 docs/channel-model.md; in short:
 
 - airtime of a PPDU from the PHY's TXTIME formula (15.3.x DSSS, 16.3.x HR/DSSS,
@@ -41,44 +41,47 @@ from typing import Optional
 
 from netem.settings import DSSS_RATES, HT_RATES, HT_RATES_SGI, OFDM_RATES, WifiMedium
 
-# -- PHY constants (IEEE 802.11-2016) ----------------------------------------------------------------
-#: SIFS at 2.4 GHz, µs: DSSS Table 15-5 (15.4.4), ERP Table 18-5 (18.4.4 / 18.5.4), HT Table 19-25 (19.4.4)
+# -- PHY constants (IEEE 802.11-2020; the clause numbers are also 802.11-2016's unless noted) ----------
+#: SIFS at 2.4 GHz, µs: DSSS (15.4.4, Table 15-4 "DSSS PHY characteristics"), ERP (Table 18-5 "ERP
+#: characteristics"), HT at 2.4 GHz (Table 19-25 "HT PHY characteristics")
 SIFS_US = 10.0
-#: slot time, µs: DSSS/HR-DSSS 20 (Table 15-5, 16.3.4); ERP short slot 9, long 20 (Table 18-5); HT at
+#: slot time, µs: DSSS/HR-DSSS 20 (Table 15-4, 16.3.4); ERP short slot 9, long 20 (Table 18-5); HT at
 #: 2.4 GHz the same as ERP (Table 19-25)
 SLOT_LONG_US, SLOT_SHORT_US = 20.0, 9.0
-#: aCWmin: DSSS 31 (Table 15-5); ERP-OFDM 15 (Table 18-5), HT 15 (Table 19-25); aCWmax 1023 (all three)
+#: aCWmin: DSSS 31 (Table 15-4); ERP-OFDM 15 (Table 18-5), HT 15 (Table 19-25); aCWmax 1023 (all three)
 CWMIN_DSSS, CWMIN_OFDM, CWMAX = 31, 15, 1023
-#: DSSS PPDU: long preamble 144 µs + PLCP header 48 µs (15.2.2, 15.3.3); HR/DSSS short preamble 72 µs +
-#: header 24 µs (16.2.2.3); TXTIME = preamble + header + ceil(8·LENGTH / rate) (16.3.4 / 15.3.x)
+#: DSSS PPDU: long preamble 144 µs + PHY header 48 µs (15.3.3); HR/DSSS short preamble 72 µs + header 24 µs
+#: (16.2.2.3); TXTIME = preamble + header + ceil(8·LENGTH / rate) µs (16.3.4 / 15.3.x)
 DSSS_LONG_PLCP_US, DSSS_SHORT_PLCP_US = 192.0, 96.0
-#: OFDM: T_PREAMBLE 16 µs + T_SIGNAL 4 µs, T_SYM 4 µs (Table 17-5); 16 SERVICE + 6 tail bits (17.3.5.2,
-#: 17.3.5.3); N_DBPS = 4 µs × rate (Table 17-4); TXTIME eq. (17-29)
+#: OFDM: T_PREAMBLE 16 µs + T_SIGNAL 4 µs, T_SYM 4 µs (17.3.2.4, Table 17-5 "Timing-related parameters");
+#: 16 SERVICE + 6 tail bits (17.3.5.2, 17.3.5.3); N_DBPS = 4 µs × rate (Table 17-4); TXTIME 17.4.3
 OFDM_PLCP_US, OFDM_SYM_US = 20.0, 4.0
 SERVICE_TAIL_BITS = 22
-#: ERP-OFDM and HT at 2.4 GHz: aSignalExtension 6 µs after every OFDM PPDU (18.3.2.4, Table 19-25)
+#: ERP-OFDM and HT at 2.4 GHz: aSignalExtension 6 µs after every OFDM PPDU (Table 18-5, Table 19-25)
 SIGNAL_EXTENSION_US = 6.0
 #: HT-mixed preamble, one spatial stream: L-STF 8 + L-LTF 8 + L-SIG 4 + HT-SIG 8 + HT-STF 4 + HT-LTF 4 µs
-#: (Table 19-6, TXTIME eq. (19-135)); HT symbol 4 µs, 3.6 µs with the short GI (Table 19-6)
+#: (Table 19-6 "Timing-related constants", TXTIME 19.4.3); HT symbol 4 µs, 3.6 µs with the short GI
 HT_PLCP_US, HT_SYM_US, HT_SYM_SGI_US = 36.0, 4.0, 3.6
-#: N_DBPS of HT MCS 0-7, 20 MHz, one spatial stream (Table 19-27)
+#: N_DBPS of HT MCS 0-7, 20 MHz, one spatial stream (19.5, Table 19-27)
 HT_NDBPS = (26, 52, 78, 104, 156, 208, 234, 260)
-#: aRxPHYStartDelay, µs: DSSS long 192, short 96 (Table 15-5, 16.3.4); OFDM 25 (Table 17-21); HT-mixed 33
-#: (Table 19-25). ACKTimeout = aSIFSTime + aSlotTime + aRxPHYStartDelay (10.3.2.9)
-RX_START_DSSS_LONG_US, RX_START_DSSS_SHORT_US, RX_START_OFDM_US, RX_START_HT_US = 192.0, 96.0, 25.0, 33.0
-#: mandatory rates a control response (ACK) may use: HR/DSSS (16.1.1), OFDM 6/12/24 (17.1.1); the ACK goes at
-#: the highest one not above the data frame's rate, in the same modulation class (10.6.6.5.2)
+#: aRxPHYStartDelay, µs: DSSS long 192, short 96 (Table 15-4, 16.3.4); OFDM 20 (Table 17-21 "OFDM PHY
+#: characteristics", 20 MHz), ERP-OFDM 20 (Table 18-5); HT-mixed 28 (Table 19-25).
+#: AckTimeout = aSIFSTime + aSlotTime + aRxPHYStartDelay (10.3.2.9 of 802.11-2016)
+RX_START_DSSS_LONG_US, RX_START_DSSS_SHORT_US, RX_START_OFDM_US, RX_START_HT_US = 192.0, 96.0, 20.0, 28.0
+#: mandatory rates a control response (ACK) may use: HR/DSSS 1, 2, 5.5, 11 (16.1.1); OFDM 6, 12, 24
+#: (17.1.1); the ACK goes at the highest one not above the data frame's rate (10.6.6.5.2)
 DSSS_MANDATORY, OFDM_MANDATORY = (1.0, 2.0, 5.5, 11.0), (6.0, 12.0, 24.0)
 
-# -- MAC constants (IEEE 802.11-2016) ----------------------------------------------------------------
+# -- MAC constants -------------------------------------------------------------------------------------
 #: data frame header: frame control 2, duration 2, three addresses 18, sequence control 2 (9.3.2.1); the QoS
-#: Control field adds 2 (9.2.4.5); FCS 4 (9.2.4.8); an Ack frame is 14 octets (9.3.1.4)
+#: Control field adds 2 (9.2.4.5); FCS 4 (9.2.4.8); an Ack frame is 14 octets (9.3.1.4 of 802.11-2016)
 MAC_HEADER_BYTES, QOS_HEADER_BYTES, FCS_BYTES, ACK_BYTES = 24, 26, 4, 14
-#: LLC/SNAP header of an IP datagram in an 802.11 MSDU: DSAP, SSAP, control, OUI 3, EtherType 2 (IEEE 802.2 and
-#: RFC 1042; 802.11-2016 5.1.4 refers to it)
+#: LLC/SNAP header of an IP datagram in an MSDU: DSAP, SSAP, control, OUI 3, EtherType 2 (IEEE 802.2 with the
+#: RFC 1042 encapsulation the 802.11 MAC carries)
 LLC_SNAP_BYTES = 8
 #: DIFS = aSIFSTime + 2 × aSlotTime (10.3.2.3.5); AIFS[AC] = AIFSN[AC] × aSlotTime + aSIFSTime (10.22.2.4), with
-#: AC_BE of the default EDCA parameter set AIFSN 3, CWmin aCWmin, CWmax aCWmax (9.4.2.29, Table 9-137)
+#: AC_BE of the default EDCA parameter set AIFSN 3, CWmin aCWmin, CWmax aCWmax (9.4.2.28, Table 9-155 of
+#: 802.11-2020)
 DIFS_SLOTS, AIFSN_BE = 2, 3
 
 
