@@ -282,6 +282,7 @@ class WifiChannel:
         self.rng = random.Random(seed)
         self.queue_packets = queue_packets
         self.free = -math.inf
+        self.since: Optional[float] = None  # when the first frame started
         self.busy: dict[str, float] = {n: -math.inf for n in names}  # when each station's last frame ends
         self._starts: dict[str, deque] = {n: deque() for n in names}
         self.stretch = 1.0 / (1.0 - params.background_load)
@@ -292,8 +293,10 @@ class WifiChannel:
         self.stats = WifiStats()
 
     def stats_dict(self) -> dict:
-        """The counts, and when the last frame ends (the channel's busy share is airtime_s / until_s)."""
-        return {**self.stats.as_dict(), "until_s": max(self.free, 0.0)}
+        """The counts, and the span from the first frame's start to the last one's end (``span_s``: the
+        channel's busy share is airtime_s / span_s)."""
+        span = self.free - self.since if self.since is not None else 0.0
+        return {**self.stats.as_dict(), "span_s": span}
 
     # -- the precomputed per-size tables ---------------------------------------------------------------
     def _background_weights(self) -> list[tuple[int, float]]:
@@ -361,6 +364,8 @@ class WifiChannel:
             return None, t
         free = self.free
         start = t if t > free else free
+        if self.since is None:
+            self.since = start
         busy = self.busy
         others = 0  # stations with a frame not yet through when this one is offered: its contenders
         if free > t:  # (on an idle medium nobody has one)

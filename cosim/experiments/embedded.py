@@ -124,7 +124,7 @@ def row(backend: str, label: str, sm: dict[str, Any]) -> dict[str, Any]:
     runtime = sm["emulated_runtime_s"] if sm["emulated_runtime_s"] is not None else sm["wall_time_s"]
     paper = PAPER[(int(iters), kind)]
     medium = (sm.get("network") or {}).get("medium") or {}
-    share = medium["airtime_s"] / medium["until_s"] if medium.get("until_s") else None  # while it ran
+    share = medium["airtime_s"] / medium["span_s"] if medium.get("span_s") else None  # while it ran
     return {
         "backend": backend, "type": kind, "p": int(iters),
         "received_pct": round(100.0 * (sm["received_fraction"] or 0.0), 2), "runtime_s": round(runtime, 2),
@@ -171,14 +171,17 @@ def report(rows: list[dict], duration: float) -> str:
     cells = [[r["backend"], r["type"], r["p"], r["bytes_per_message"], f"{r['received_pct']:.2f}",
               f"{r['paper_received_pct']:.2f}", f"{r['runtime_s']:.2f}", f"{r['paper_runtime_s']:.2f}",
               fmt(r["airtime_share"], ".2f"), r["deadline_misses"], r["resends"], fmt(r["final_cost"]),
-              "yes" if r["complete"] else f"no: {r['error']}"] for r in rows]
+              "yes" if r["complete"] else f"no: {r['error'][:90]}"] for r in rows]
     table = markdown_table(["backend", "type", "p̄", "bytes/msg", "received %", "paper %", "runtime, s",
                             "paper runtime, s", "channel busy", "deadline misses", "re-sends", "final J",
                             "complete"], cells)
     checks = shape(rows, duration)
     lines = "".join(f"- {'holds' if ok else '**does not hold**'}: {backend}, {text}\n"
                     for backend, text, ok in checks)
-    return head + table + "\n### Expected shape (issue 9)\n\n" + lines
+    why = ("\nWhy the rows come out as they do (airtime per candidate, the waiting robots' re-sends against the "
+           "channel's capacity): docs/channel-model.md, section \"The paper's tables 3 and 4\". `channel busy` is "
+           "the share of the channel the run's frames took while it was in use (1.00: saturated, queues grow).\n")
+    return head + table + "\n### Expected shape (issue 9)\n\n" + lines + why
 
 
 def main(args: argparse.Namespace) -> int:
