@@ -220,9 +220,10 @@ def test_the_paper_example_over_a_quiet_channel_runs_as_over_an_ideal_network():
 @pytest.mark.slow
 def test_embedded_quick_writes_the_eight_rows_with_the_papers_numbers(tmp_path):
     out = tmp_path / "embedded"
-    # a waiting run that cannot get through gives up after 3 s instead of 30 (a smoke test of the path)
-    args = argparse.Namespace(quick=True, backend="analytic", overrides=["policy.max_wait_s=3"], out=out,
-                              workers=2, force=False)
+    # a smoke test of the path: a waiting run that cannot get through gives up after 2 s instead of 30, and
+    # the exact unicycle stands in for the FMU
+    args = argparse.Namespace(quick=True, backend="analytic", out=out, workers=2, force=False,
+                              overrides=["policy.max_wait_s=2", "plant={model: exact_unicycle}"])
     assert embedded.main(args) == 0
     rows = list(csv.DictReader((out / "table.csv").open()))
     assert [c for c in embedded.COLUMNS[:7]] == list(rows[0])[:7]

@@ -17,7 +17,7 @@ of :data:`BACKENDS`:
   available once that backend is in the schema).
 
 Writes ``table.csv``, ``table.md`` and ``meta.json`` to OUT (default
-``results/embedded``); ``--quick`` runs T = 5 s (a smoke test of the whole path,
+``results/embedded``); ``--quick`` runs T = 1 s (a smoke test of the whole path,
 not the paper's numbers).
 """
 
@@ -37,7 +37,7 @@ from cosim.experiments.batch import fmt, markdown_table, run_batch
 
 SCENARIO = "parallel_parking_4"
 PROFILE = "paper_wifi"
-QUICK_DURATION_S = 2.5
+QUICK_DURATION_S = 1.0
 
 #: backend -> the scenario overrides that select it (applied after the case's own)
 BACKENDS: dict[str, list[str]] = {
