@@ -222,7 +222,7 @@ def test_embedded_quick_writes_the_eight_rows_with_the_papers_numbers(tmp_path):
     out = tmp_path / "embedded"
     # a smoke test of the path: a waiting run that cannot get through gives up after 2 s instead of 30, and
     # the exact unicycle stands in for the FMU
-    args = argparse.Namespace(quick=True, backend="analytic", out=out, workers=2, force=False,
+    args = argparse.Namespace(quick=True, duration=None, backend="analytic", out=out, workers=2, force=False,
                               overrides=["policy.max_wait_s=2", "plant={model: exact_unicycle}"])
     assert embedded.main(args) == 0
     rows = list(csv.DictReader((out / "table.csv").open()))

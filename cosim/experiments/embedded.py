@@ -62,6 +62,7 @@ COLUMNS = ["backend", "type", "p", "received_pct", "runtime_s", "paper_received_
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("embedded", help="paper tables 3 and 4 over the physical Wi-Fi profile (results/embedded)")
     p.add_argument("--quick", action="store_true", help=f"T = {QUICK_DURATION_S:g} s instead of 200 s (smoke test)")
+    p.add_argument("--duration", type=float, default=None, help="override T (s); the shape criteria scale with it")
     p.add_argument("--backend", default="analytic", help=f"comma-separated subset of {','.join(BACKENDS)}")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="a scenario override for every run (repeatable)")
@@ -189,7 +190,7 @@ def main(args: argparse.Namespace) -> int:
 
     backends = backends_of(args.backend)
     base = yaml.safe_load(scenario_file(SCENARIO).read_text())
-    duration = QUICK_DURATION_S if args.quick else float(base["duration_s"])
+    duration = QUICK_DURATION_S if args.quick else float(args.duration or base["duration_s"])
     todo = {b: jobs(b, base, duration, args.overrides) for b in backends}  # every config checked up front
     check_directory(args.out, args.force)
     t0 = time.perf_counter()
