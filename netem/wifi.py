@@ -4,7 +4,7 @@
 arrives at each receiver or that it is lost. It never reads a clock and every draw
 comes from its own seeded generator, so the in-process engine (virtual time), the
 DDS engine's medium relay (wall clock) and the ns-3 comparison drive the same code.
-The equations and every constant's clause of IEEE 802.11-2016 are in
+The equations and every constant's clause of IEEE 802.11-2020 are in
 docs/channel-model.md; in short:
 
 - airtime of a PPDU from the PHY's TXTIME formula (15.3.x DSSS, 16.3.x HR/DSSS,
@@ -41,44 +41,47 @@ from typing import Optional
 
 from netem.settings import DSSS_RATES, HT_RATES, HT_RATES_SGI, OFDM_RATES, WifiMedium
 
-# -- PHY constants (IEEE 802.11-2016) ----------------------------------------------------------------
-#: SIFS at 2.4 GHz, µs: DSSS Table 15-5 (15.4.4), ERP Table 18-5 (18.4.4 / 18.5.4), HT Table 19-25 (19.4.4)
+# -- PHY constants (IEEE 802.11-2020; the clause numbers are also 802.11-2016's unless noted) ----------
+#: SIFS at 2.4 GHz, µs: DSSS (15.4.4, Table 15-4 "DSSS PHY characteristics"), ERP (Table 18-5 "ERP
+#: characteristics"), HT at 2.4 GHz (Table 19-25 "HT PHY characteristics")
 SIFS_US = 10.0
-#: slot time, µs: DSSS/HR-DSSS 20 (Table 15-5, 16.3.4); ERP short slot 9, long 20 (Table 18-5); HT at
+#: slot time, µs: DSSS/HR-DSSS 20 (Table 15-4, 16.3.4); ERP short slot 9, long 20 (Table 18-5); HT at
 #: 2.4 GHz the same as ERP (Table 19-25)
 SLOT_LONG_US, SLOT_SHORT_US = 20.0, 9.0
-#: aCWmin: DSSS 31 (Table 15-5); ERP-OFDM 15 (Table 18-5), HT 15 (Table 19-25); aCWmax 1023 (all three)
+#: aCWmin: DSSS 31 (Table 15-4); ERP-OFDM 15 (Table 18-5), HT 15 (Table 19-25); aCWmax 1023 (all three)
 CWMIN_DSSS, CWMIN_OFDM, CWMAX = 31, 15, 1023
-#: DSSS PPDU: long preamble 144 µs + PLCP header 48 µs (15.2.2, 15.3.3); HR/DSSS short preamble 72 µs +
-#: header 24 µs (16.2.2.3); TXTIME = preamble + header + ceil(8·LENGTH / rate) (16.3.4 / 15.3.x)
+#: DSSS PPDU: long preamble 144 µs + PHY header 48 µs (15.3.3); HR/DSSS short preamble 72 µs + header 24 µs
+#: (16.2.2.3); TXTIME = preamble + header + ceil(8·LENGTH / rate) µs (16.3.4 / 15.3.x)
 DSSS_LONG_PLCP_US, DSSS_SHORT_PLCP_US = 192.0, 96.0
-#: OFDM: T_PREAMBLE 16 µs + T_SIGNAL 4 µs, T_SYM 4 µs (Table 17-5); 16 SERVICE + 6 tail bits (17.3.5.2,
-#: 17.3.5.3); N_DBPS = 4 µs × rate (Table 17-4); TXTIME eq. (17-29)
+#: OFDM: T_PREAMBLE 16 µs + T_SIGNAL 4 µs, T_SYM 4 µs (17.3.2.4, Table 17-5 "Timing-related parameters");
+#: 16 SERVICE + 6 tail bits (17.3.5.2, 17.3.5.3); N_DBPS = 4 µs × rate (Table 17-4); TXTIME 17.4.3
 OFDM_PLCP_US, OFDM_SYM_US = 20.0, 4.0
 SERVICE_TAIL_BITS = 22
-#: ERP-OFDM and HT at 2.4 GHz: aSignalExtension 6 µs after every OFDM PPDU (18.3.2.4, Table 19-25)
+#: ERP-OFDM and HT at 2.4 GHz: aSignalExtension 6 µs after every OFDM PPDU (Table 18-5, Table 19-25)
 SIGNAL_EXTENSION_US = 6.0
 #: HT-mixed preamble, one spatial stream: L-STF 8 + L-LTF 8 + L-SIG 4 + HT-SIG 8 + HT-STF 4 + HT-LTF 4 µs
-#: (Table 19-6, TXTIME eq. (19-135)); HT symbol 4 µs, 3.6 µs with the short GI (Table 19-6)
+#: (Table 19-6 "Timing-related constants", TXTIME 19.4.3); HT symbol 4 µs, 3.6 µs with the short GI
 HT_PLCP_US, HT_SYM_US, HT_SYM_SGI_US = 36.0, 4.0, 3.6
-#: N_DBPS of HT MCS 0-7, 20 MHz, one spatial stream (Table 19-27)
+#: N_DBPS of HT MCS 0-7, 20 MHz, one spatial stream (19.5, Table 19-27)
 HT_NDBPS = (26, 52, 78, 104, 156, 208, 234, 260)
-#: aRxPHYStartDelay, µs: DSSS long 192, short 96 (Table 15-5, 16.3.4); OFDM 25 (Table 17-21); HT-mixed 33
-#: (Table 19-25). ACKTimeout = aSIFSTime + aSlotTime + aRxPHYStartDelay (10.3.2.9)
-RX_START_DSSS_LONG_US, RX_START_DSSS_SHORT_US, RX_START_OFDM_US, RX_START_HT_US = 192.0, 96.0, 25.0, 33.0
-#: mandatory rates a control response (ACK) may use: HR/DSSS (16.1.1), OFDM 6/12/24 (17.1.1); the ACK goes at
-#: the highest one not above the data frame's rate, in the same modulation class (10.6.6.5.2)
+#: aRxPHYStartDelay, µs: DSSS long 192, short 96 (Table 15-4, 16.3.4); OFDM 20 (Table 17-21 "OFDM PHY
+#: characteristics", 20 MHz), ERP-OFDM 20 (Table 18-5); HT-mixed 28 (Table 19-25).
+#: AckTimeout = aSIFSTime + aSlotTime + aRxPHYStartDelay (10.3.2.9 of 802.11-2016)
+RX_START_DSSS_LONG_US, RX_START_DSSS_SHORT_US, RX_START_OFDM_US, RX_START_HT_US = 192.0, 96.0, 20.0, 28.0
+#: mandatory rates a control response (ACK) may use: HR/DSSS 1, 2, 5.5, 11 (16.1.1); OFDM 6, 12, 24
+#: (17.1.1); the ACK goes at the highest one not above the data frame's rate (10.6.6.5.2)
 DSSS_MANDATORY, OFDM_MANDATORY = (1.0, 2.0, 5.5, 11.0), (6.0, 12.0, 24.0)
 
-# -- MAC constants (IEEE 802.11-2016) ----------------------------------------------------------------
+# -- MAC constants -------------------------------------------------------------------------------------
 #: data frame header: frame control 2, duration 2, three addresses 18, sequence control 2 (9.3.2.1); the QoS
-#: Control field adds 2 (9.2.4.5); FCS 4 (9.2.4.8); an Ack frame is 14 octets (9.3.1.4)
+#: Control field adds 2 (9.2.4.5); FCS 4 (9.2.4.8); an Ack frame is 14 octets (9.3.1.4 of 802.11-2016)
 MAC_HEADER_BYTES, QOS_HEADER_BYTES, FCS_BYTES, ACK_BYTES = 24, 26, 4, 14
-#: LLC/SNAP header of an IP datagram in an 802.11 MSDU: DSAP, SSAP, control, OUI 3, EtherType 2 (IEEE 802.2 and
-#: RFC 1042; 802.11-2016 5.1.4 refers to it)
+#: LLC/SNAP header of an IP datagram in an MSDU: DSAP, SSAP, control, OUI 3, EtherType 2 (IEEE 802.2 with the
+#: RFC 1042 encapsulation the 802.11 MAC carries)
 LLC_SNAP_BYTES = 8
 #: DIFS = aSIFSTime + 2 × aSlotTime (10.3.2.3.5); AIFS[AC] = AIFSN[AC] × aSlotTime + aSIFSTime (10.22.2.4), with
-#: AC_BE of the default EDCA parameter set AIFSN 3, CWmin aCWmin, CWmax aCWmax (9.4.2.29, Table 9-137)
+#: AC_BE of the default EDCA parameter set AIFSN 3, CWmin aCWmin, CWmax aCWmax (9.4.2.28, Table 9-155 of
+#: 802.11-2020)
 DIFS_SLOTS, AIFSN_BE = 2, 3
 
 
@@ -257,7 +260,6 @@ class WifiStats:
     errors: int = 0  # group-addressed receptions corrupted by noise (per receiver)
     queue_dropped: int = 0
     airtime_s: float = 0.0  # channel time charged to the foreground frames
-    until_s: float = 0.0  # when the last frame ends
 
     def as_dict(self) -> dict:
         return dict(self.__dict__)
@@ -280,13 +282,21 @@ class WifiChannel:
         self.rng = random.Random(seed)
         self.queue_packets = queue_packets
         self.free = -math.inf
+        self.since: Optional[float] = None  # when the first frame started
         self.busy: dict[str, float] = {n: -math.inf for n in names}  # when each station's last frame ends
         self._starts: dict[str, deque] = {n: deque() for n in names}
         self.stretch = 1.0 / (1.0 - params.background_load)
         self._weights = self._background_weights()
         self._fixed: dict[tuple[int, int, bool], Contention] = {}
-        self._tables: dict[tuple[int, bool], tuple[list[float], list[float], float]] = {}
+        self._tables: dict[tuple[int, bool], tuple] = {}
+        self._retries = params.retry_limit
         self.stats = WifiStats()
+
+    def stats_dict(self) -> dict:
+        """The counts, and the span from the first frame's start to the last one's end (``span_s``: the
+        channel's busy share is airtime_s / span_s)."""
+        span = self.free - self.since if self.since is not None else 0.0
+        return {**self.stats.as_dict(), "span_s": span}
 
     # -- the precomputed per-size tables ---------------------------------------------------------------
     def _background_weights(self) -> list[tuple[int, float]]:
@@ -312,9 +322,10 @@ class WifiChannel:
                                                     self.s.retry_limit, self.s.frame_error_rate)
         return c
 
-    def table(self, ip_bytes: int, group: bool) -> tuple[list[float], list[float], float]:
-        """(collision probability, channel time per attempt in s) by the number of other foreground stations
-        contending, and the time from the end of DATA to the end of the exchange (s)."""
+    def table(self, ip_bytes: int, group: bool) -> tuple[list[float], list[float], float, list[float]]:
+        """By the number of other foreground stations contending: the collision probability and the channel
+        time per attempt (s); the time from the end of DATA to the end of the exchange (s); by contenders
+        again, the probability that an attempt gets through (no collision, no error)."""
         key = (ip_bytes, group)
         tab = self._tables.get(key)
         if tab is not None:
@@ -332,11 +343,13 @@ class WifiChannel:
             probs.append(p)
             times.append(a * self.stretch * 1e-6)
         tail = 0.0 if group else (SIFS_US + phy.ack_us()) * 1e-6
-        tab = self._tables[key] = (probs, times, tail)
+        first_ok = [(1.0 - p) * (1.0 - self.s.frame_error_rate) for p in probs]
+        tab = self._tables[key] = (probs, times, tail, first_ok)
         return tab
 
     # -- one frame ---------------------------------------------------------------------------------------
     def _queue_full(self, t: float, src: str) -> bool:
+        """Whether ``queue_packets`` frames of ``src`` wait (not started) at t; forgets the started ones."""
         starts = self._starts[src]
         while starts and starts[0] <= t:
             starts.popleft()
@@ -349,35 +362,76 @@ class WifiChannel:
         if self.queue_packets is not None and self._queue_full(t, src):
             st.queue_dropped += 1
             return None, t
-        start = t if t > self.free else self.free
+        free = self.free
+        start = t if t > free else free
+        if self.since is None:
+            self.since = start
         busy = self.busy
         others = 0  # stations with a frame not yet through when this one is offered: its contenders
-        for name in self.stations:
-            if name != src and busy[name] > t:
-                others += 1
-        probs, times, tail = self.table(ip_bytes, group)
-        p, a = probs[others], times[others]
-        rng = self.rng
+        if free > t:  # (on an idle medium nobody has one)
+            for name, until in busy.items():
+                if until > t and name != src:
+                    others += 1
+        tab = self._tables.get((ip_bytes, group)) or self.table(ip_bytes, group)
+        u = self.rng.random()
         if group:
-            attempts, ok = 1, rng.random() >= p
+            attempts, ok = 1, u >= tab[0][others]
             if not ok:
                 st.collisions += 1
+        elif u < tab[3][others]:  # the first attempt went through (the common case: no logarithm)
+            attempts, ok = 1, True
         else:
-            fails = _failures(1.0 - (1.0 - p) * (1.0 - self.s.frame_error_rate), rng.random())
-            ok = fails <= self.s.retry_limit
-            attempts = fails + 1 if ok else self.s.retry_limit + 1
+            fails = _failures(1.0 - tab[3][others], u)
+            ok = fails <= self._retries
+            attempts = fails + 1 if ok else self._retries + 1
             st.retries += attempts - 1
             if not ok:
                 st.failed += 1
-        end = start + attempts * a
+        end = start + attempts * tab[1][others]
         if self.queue_packets is not None and start > t:
             self._starts[src].append(start)
         self.free = busy[src] = end
         st.frames += 1
         st.attempts += attempts
         st.airtime_s += end - start
-        st.until_s = end
-        return (end - tail if ok else None), end
+        return (end - tab[2] if ok else None), end
+
+    def _copies(self, t: float, src: str, ip_bytes: int, n: int) -> list[Optional[float]]:
+        """``n`` unicast frames of ``src`` offered at t, back to back: :meth:`_frame` n times (they see the same
+        contenders: the sender's own frames do not count), without its per-call overhead."""
+        first, end = self._frame(t, src, ip_bytes, False)
+        out = [first]
+        if n == 1:
+            return out
+        others = sum(1 for name, until in self.busy.items() if until > t and name != src)
+        probs, times, tail, first_ok = self._tables[(ip_bytes, False)]
+        a, ok1, rng, st, retries = times[others], first_ok[others], self.rng, self.stats, self._retries
+        limit = self.queue_packets
+        starts = self._starts[src] if limit is not None else None
+        for _ in range(n - 1):
+            if starts is not None:
+                if len(starts) >= limit:  # (pruned to time t by the first copy's _frame)
+                    st.queue_dropped += 1
+                    out.append(None)
+                    continue
+                if end > t:
+                    starts.append(end)
+            u = rng.random()
+            if u < ok1:
+                attempts, ok = 1, True
+            else:
+                fails = _failures(1.0 - ok1, u)
+                ok = fails <= retries
+                attempts = fails + 1 if ok else retries + 1
+                st.retries += attempts - 1
+                st.failed += not ok
+            start, end = end, end + attempts * a
+            out.append(end - tail if ok else None)
+            st.frames += 1
+            st.attempts += attempts
+            st.airtime_s += end - start
+        self.free = self.busy[src] = end
+        return out
 
     def _group(self, t: float, src: str, ip_bytes: int, dsts: list[str]) -> list[Optional[float]]:
         """One group-addressed frame from ``src``: every receiver hears it unless it collided, each one
@@ -406,10 +460,7 @@ class WifiChannel:
         if not self.infra:
             if multicast:
                 return self._group(t, src, payload_bytes, dsts)
-            out = []
-            for _ in dsts:
-                out.append(self._frame(t, src, payload_bytes, False)[0])
-            return out
+            return self._copies(t, src, payload_bytes, len(dsts))
         # the AP relays a frame once its uplink exchange (ACK included) is over
         if multicast:
             up, done = self._frame(t, src, payload_bytes, False)

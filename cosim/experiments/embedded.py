@@ -17,7 +17,7 @@ of :data:`BACKENDS`:
   available once that backend is in the schema).
 
 Writes ``table.csv``, ``table.md`` and ``meta.json`` to OUT (default
-``results/embedded``); ``--quick`` runs T = 5 s (a smoke test of the whole path,
+``results/embedded``); ``--quick`` runs T = 1 s (a smoke test of the whole path,
 not the paper's numbers).
 """
 
@@ -37,7 +37,7 @@ from cosim.experiments.batch import fmt, markdown_table, run_batch
 
 SCENARIO = "parallel_parking_4"
 PROFILE = "paper_wifi"
-QUICK_DURATION_S = 2.5
+QUICK_DURATION_S = 1.0
 
 #: backend -> the scenario overrides that select it (applied after the case's own)
 BACKENDS: dict[str, list[str]] = {
@@ -62,6 +62,7 @@ COLUMNS = ["backend", "type", "p", "received_pct", "runtime_s", "paper_received_
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("embedded", help="paper tables 3 and 4 over the physical Wi-Fi profile (results/embedded)")
     p.add_argument("--quick", action="store_true", help=f"T = {QUICK_DURATION_S:g} s instead of 200 s (smoke test)")
+    p.add_argument("--duration", type=float, default=None, help="override T (s); the shape criteria scale with it")
     p.add_argument("--backend", default="analytic", help=f"comma-separated subset of {','.join(BACKENDS)}")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="a scenario override for every run (repeatable)")
@@ -124,7 +125,7 @@ def row(backend: str, label: str, sm: dict[str, Any]) -> dict[str, Any]:
     runtime = sm["emulated_runtime_s"] if sm["emulated_runtime_s"] is not None else sm["wall_time_s"]
     paper = PAPER[(int(iters), kind)]
     medium = (sm.get("network") or {}).get("medium") or {}
-    share = medium["airtime_s"] / medium["until_s"] if medium.get("until_s") else None  # while it ran
+    share = medium["airtime_s"] / medium["span_s"] if medium.get("span_s") else None  # while it ran
     return {
         "backend": backend, "type": kind, "p": int(iters),
         "received_pct": round(100.0 * (sm["received_fraction"] or 0.0), 2), "runtime_s": round(runtime, 2),
@@ -171,14 +172,17 @@ def report(rows: list[dict], duration: float) -> str:
     cells = [[r["backend"], r["type"], r["p"], r["bytes_per_message"], f"{r['received_pct']:.2f}",
               f"{r['paper_received_pct']:.2f}", f"{r['runtime_s']:.2f}", f"{r['paper_runtime_s']:.2f}",
               fmt(r["airtime_share"], ".2f"), r["deadline_misses"], r["resends"], fmt(r["final_cost"]),
-              "yes" if r["complete"] else f"no: {r['error']}"] for r in rows]
+              "yes" if r["complete"] else f"no: {r['error'][:90]}"] for r in rows]
     table = markdown_table(["backend", "type", "p̄", "bytes/msg", "received %", "paper %", "runtime, s",
                             "paper runtime, s", "channel busy", "deadline misses", "re-sends", "final J",
                             "complete"], cells)
     checks = shape(rows, duration)
     lines = "".join(f"- {'holds' if ok else '**does not hold**'}: {backend}, {text}\n"
                     for backend, text, ok in checks)
-    return head + table + "\n### Expected shape (issue 9)\n\n" + lines
+    why = ("\nWhy the rows come out as they do (airtime per candidate, the waiting robots' re-sends against the "
+           "channel's capacity): docs/channel-model.md, section \"The paper's tables 3 and 4\". `channel busy` is "
+           "the share of the channel the run's frames took while it was in use (1.00: saturated, queues grow).\n")
+    return head + table + "\n### Expected shape (issue 9)\n\n" + lines + why
 
 
 def main(args: argparse.Namespace) -> int:
@@ -186,7 +190,7 @@ def main(args: argparse.Namespace) -> int:
 
     backends = backends_of(args.backend)
     base = yaml.safe_load(scenario_file(SCENARIO).read_text())
-    duration = QUICK_DURATION_S if args.quick else float(base["duration_s"])
+    duration = QUICK_DURATION_S if args.quick else float(args.duration or base["duration_s"])
     todo = {b: jobs(b, base, duration, args.overrides) for b in backends}  # every config checked up front
     check_directory(args.out, args.force)
     t0 = time.perf_counter()
