@@ -229,8 +229,11 @@ def plot(path: Path, rows: list[dict[str, Any]]) -> None:
         y = np.array([p[1] for p in pairs])
         ok = np.array([p[2] for p in pairs], bool)
         hi = max(float(x.max(initial=0)), float(y.max(initial=0))) * 1.1 or 1.0
-        lo = 0.0
-        line = np.linspace(lo, hi, 50)
+        lo = 0.0 if key == "delivery" else min(float(x.min(initial=hi)), float(y.min(initial=hi))) / 1.5
+        line = np.linspace(lo, hi, 50) if key == "delivery" else np.geomspace(lo, hi, 50)
+        if key != "delivery":  # sub-millisecond and saturated points on one plot
+            ax.set_xscale("log")
+            ax.set_yscale("log")
         ax.plot(line, line, "k-", lw=0.8, label="y = x")
         if key == "delivery":
             ax.fill_between(line, line - DELIVERY_PP / 100, line + DELIVERY_PP / 100, color="g", alpha=0.15,
