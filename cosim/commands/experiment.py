@@ -8,7 +8,7 @@ import argparse
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("experiment", help="run a batch experiment (tables + plots under results/)")
     esub = p.add_subparsers(dest="experiment", required=True, metavar="NAME")
-    from cosim.experiments import codec_table, compare, network
+    from cosim.experiments import codec_table, compare, final_cost, network, terminal_cdf
 
-    for experiment in (codec_table, compare, network):
+    for experiment in (codec_table, compare, network, final_cost, terminal_cdf):
         experiment.register(esub)
