@@ -11,7 +11,7 @@ CDF, the virtual leader does not. The tasks come from :func:`cosim.tasks.random_
 with extent 2 m and the goal heading then set to 0. Standard (issue 10 item 4): FC
 and the zero-exact autoencoder put every robot within 1e-4 m.
 
-``--quick``: one task for each of N = 2, 3, T = 60 s. Writes ``table.md``,
+``--quick``: one task for each of N = 2, 3, T = 50 s. Writes ``table.md``,
 ``table.csv``, ``deviations.csv`` (one row per robot and codec), ``cdf.png`` (step
 CDFs, log x) and ``meta.json`` to OUT (default ``results/terminal_cdf``); docs/results.md.
 """
@@ -53,7 +53,7 @@ class TerminalTasks(TaskSet):
 
 
 FULL = TerminalTasks()
-QUICK = TerminalTasks(sizes=(2, 3), per_n=1, duration_s=60.0)
+QUICK = TerminalTasks(sizes=(2, 3), per_n=1, duration_s=50.0)
 
 
 def register(sub: argparse._SubParsersAction) -> None:
