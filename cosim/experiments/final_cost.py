@@ -90,21 +90,22 @@ def add_options(p: argparse.ArgumentParser, name: str) -> None:
     p.add_argument("--out", type=Path, default=Path("results") / name)
     p.add_argument("--workers", type=int, default=2)
     p.add_argument("--force", action="store_true", help="replace an earlier result of dmpc at --out")
+    p.add_argument("--per-n", type=int, default=None, help="tasks per N instead of the paper's (or quick's)")
+    p.add_argument("--sizes", default=None, help="formation sizes N, comma-separated, instead of the paper's")
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("final-cost", help="final cost over the paper's 200 random tasks, per codec and N "
                                           "(results/final_cost)")
     add_options(p, "final_cost")
-    p.add_argument("--per-n", type=int, default=None, help="tasks per N (default 40, quick 1)")
-    p.add_argument("--sizes", default=None, help="formation sizes N, comma-separated (default 2,3,4,5,6)")
     p.set_defaults(func=main)
 
 
-def task_set(args: argparse.Namespace) -> TaskSet:
+def task_set(args: argparse.Namespace, full: TaskSet, quick: TaskSet) -> TaskSet:
+    """The task set the options ask for: full or quick, with --per-n and --sizes applied."""
     from cosim.config import ConfigError
 
-    ts = QUICK if args.quick else FULL
+    ts = quick if args.quick else full
     if args.per_n is not None:
         if args.per_n < 1:
             raise ConfigError(f"--per-n: expected a positive number of tasks, got {args.per_n}")
@@ -154,7 +155,7 @@ def main(args: argparse.Namespace) -> int:
     from cosim.experiments.compare import plot_paths, plot_series
     from cosim.outputs import atomic_directory
 
-    ts = task_set(args)
+    ts = task_set(args, FULL, QUICK)
     docs, results, wall = run_experiment(args, ts, "final-cost runs")
     runs = [run_row(r, d) for r, d in zip(results, [d for d in docs for _ in CODECS])]
     table = summarise(runs)

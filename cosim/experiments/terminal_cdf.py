@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from cosim.experiments.batch import Outcome, fmt, markdown_table
-from cosim.experiments.final_cost import CODECS, TaskSet, add_options, run_experiment, write_csv, write_meta
+from cosim.experiments.final_cost import CODECS, TaskSet, add_options, run_experiment, task_set, write_csv, write_meta
 
 #: every robot of these codecs within this lateral distance of its goal, m (issue 10 item 4)
 BOUND_M = 1e-4
@@ -149,7 +149,7 @@ def plot_cdf(path: Path, rows: list[dict]) -> None:
 def main(args: argparse.Namespace) -> int:
     from cosim.outputs import atomic_directory
 
-    ts = QUICK if args.quick else FULL
+    ts = task_set(args, FULL, QUICK)
     docs, results, wall = run_experiment(args, ts, "terminal-cdf runs")
     rows = deviation_rows(results, docs)
     table = summarise(rows)
