@@ -26,6 +26,7 @@ COMMANDS = (
     "cosim.commands.medium",
     "cosim.commands.train",
     "cosim.commands.experiment",
+    "cosim.commands.report",
 )
 
 
