@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed-stamp
 
-.PHONY: install fmus demo test bench clean
+.PHONY: install fmus demo test bench clean chromium
 
 install: $(STAMP)
 
@@ -26,7 +26,13 @@ demo: $(STAMP) fmus
 	$(BIN)/dmpc run configs/scenarios/paper_example_n2.yaml --set codec.name=autoencoder --out results/demo/run --force
 	$(BIN)/dmpc experiment example --out results/demo/example --force
 
-test: $(STAMP) fmus
+# headless Chromium for tests/test_report.py (Debian's package): installed when missing and apt-get is there
+chromium:
+	@command -v chromium >/dev/null || ! command -v apt-get >/dev/null || \
+	  apt-get install -y -q chromium || (apt-get update -q && apt-get install -y -q chromium) || \
+	  echo "chromium could not be installed: tests/test_report.py skips its browser tests"
+
+test: $(STAMP) fmus chromium
 	$(BIN)/python -m pytest -q
 
 bench: $(STAMP)
