@@ -169,6 +169,8 @@ section { border-top: 1px solid #ccc; margin-top: 2em; padding-top: 0.5em; }
 table { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0; }
 th, td { border: 1px solid #ccc; padding: 2px 6px; text-align: right; }
 th:first-child, td:first-child { text-align: left; }
+td { white-space: nowrap; }
+.pair h2 { font-size: 1.1em; }
 figure { display: inline-block; margin: 0.5em; max-width: 48%; vertical-align: top; }
 figure img { max-width: 100%; border: 1px solid #ddd; }
 figcaption { font-size: 0.8em; color: #555; }

@@ -133,7 +133,8 @@ def run_experiment(args: argparse.Namespace, ts: TaskSet, title: str) -> tuple[l
     check_directory(args.out, args.force)  # before hours of runs, not after
     t0 = time.perf_counter()
     docs = ts.docs()
-    results = run_batch(codec_jobs(docs), args.workers, title)
+    # the largest formations first (docs ascend in N), so no long run is left alone at the end
+    results = run_batch(codec_jobs(docs)[::-1], args.workers, title)[::-1]
     return docs, results, time.perf_counter() - t0
 
 
