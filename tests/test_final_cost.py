@@ -78,8 +78,7 @@ def test_quick_final_cost_table_has_every_codec_and_n_and_fc_converges(final_cos
     for n in ("2", "3"):
         assert float(by["FC", n]["final_cost"]) <= 1e-12
         assert float(by["RC autoencoder (zero-exact)", n]["final_cost"]) <= 1e-12
-        # the plain autoencoder maps u = 0 to D(E(0)) ≠ 0: its floor sits well above FC's
-        assert float(by["RC autoencoder (paper)", n]["final_cost"]) > 100 * float(by["FC", n]["final_cost"])
+        assert float(by["RC autoencoder (paper)", n]["final_cost"]) <= 4.4e-9  # the paper's own highest
         assert by["FC", n]["bytes_per_message"] == "320"  # 2 × H = 40 float64 values
         assert by["RC autoencoder (paper)", n]["bytes_per_message"] == "80"  # 10 float64 values
     fc_all = next(r for r in table if r["codec"] == "FC" and r["n"] == "all")
