@@ -107,6 +107,8 @@ def test_quick_terminal_cdf_is_a_distribution_and_fc_meets_the_bound(tmp_path):
     assert "PASS" in (out / "table.md").read_text()
 
 
-def test_bad_sizes_are_refused_with_exit_2(tmp_path, capsys):
-    assert main(["experiment", "final-cost", "--sizes", "1,2", "--out", str(tmp_path / "x")]) == 2
-    assert "--sizes" in capsys.readouterr().err
+@pytest.mark.parametrize("argv, field", [(["--sizes", "1,2"], "--sizes"), (["--sizes", "2,x"], "--sizes"),
+                                         (["--per-n", "0"], "--per-n"), (["--per-n", "101"], "--per-n")])
+def test_bad_task_options_are_refused_with_exit_2(tmp_path, capsys, argv, field):
+    assert main(["experiment", "terminal-cdf", *argv, "--out", str(tmp_path / "x")]) == 2
+    assert field in capsys.readouterr().err and not (tmp_path / "x").exists()

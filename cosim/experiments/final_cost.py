@@ -107,8 +107,8 @@ def task_set(args: argparse.Namespace, full: TaskSet, quick: TaskSet) -> TaskSet
 
     ts = quick if args.quick else full
     if args.per_n is not None:
-        if args.per_n < 1:
-            raise ConfigError(f"--per-n: expected a positive number of tasks, got {args.per_n}")
+        if not 1 <= args.per_n <= 100:  # task j of size N has seed 100 N + j: at most 100 per N
+            raise ConfigError(f"--per-n: expected 1 to 100 tasks per N, got {args.per_n}")
         ts = replace(ts, per_n=args.per_n)
     if args.sizes is not None:
         try:
@@ -140,8 +140,8 @@ def run_experiment(args: argparse.Namespace, ts: TaskSet, title: str) -> tuple[l
 
 def write_meta(out: Path, ts: TaskSet, wall_time_s: float, quick: bool, extra: dict) -> None:
     meta = {"quick": quick, "sizes": list(ts.sizes), "tasks_per_n": ts.per_n, "extent_m": ts.extent,
-            "duration_s": {n: ts.duration(n) for n in ts.sizes}, "codecs": CODECS, "runs": extra.pop("runs"),
-            "wall_time_s": wall_time_s, **extra}
+            "duration_s": {n: ts.duration(n) for n in ts.sizes}, "codecs": CODECS, "wall_time_s": wall_time_s,
+            **extra}
     (out / "meta.json").write_text(json.dumps(meta, indent=2, ensure_ascii=False) + "\n")
 
 
