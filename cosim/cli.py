@@ -29,6 +29,7 @@ COMMANDS = (
     "cosim.commands.security",
     "cosim.commands.sweep",
     "cosim.commands.codec",
+    "cosim.commands.report",
 )
 
 
