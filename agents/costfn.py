@@ -21,7 +21,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from agents.formation import n_parameters, predict, trajectory_cost
+from agents.formation import CostParameters, predict, trajectory_cost
 from dmpc.errors import RunError
 
 # Bump when the generated code changes meaning, so stale caches are not reused.
@@ -80,7 +80,7 @@ def _functions(n: int, horizon: int, dt: float, variant: str) -> tuple[ca.Functi
     """
     z0 = ca.SX.sym("z0", 3 * n)
     u, gamma = ca.SX.sym("u", 2 * n * horizon), ca.SX.sym("gamma", 2 * n * horizon)
-    w, p = ca.SX.sym("w", n), ca.SX.sym("p", n_parameters(n))
+    w, p = ca.SX.sym("w", n), ca.SX.sym("p", CostParameters.size(n))
     zr = [[z0[3 * i + c] for c in range(3)] for i in range(n)]
     U, G = _nested(u, n, horizon), _nested(gamma, n, horizon)
     stepped = [[(a[0] + g[0], a[1] + g[1]) for a, g in zip(U[i], G[i])] for i in range(n)]
@@ -154,8 +154,8 @@ class CompiledCost:
     """
 
     def __init__(self, n: int, horizon: int, dt: float, variant: str, params: np.ndarray):
-        if len(params) != n_parameters(n):
-            raise ValueError(f"cost parameters: expected {n_parameters(n)} values, got {len(params)}")
+        if len(params) != CostParameters.size(n):
+            raise ValueError(f"cost parameters: expected {CostParameters.size(n)} values, got {len(params)}")
         self.n, self.horizon = n, horizon
         lib = _load(str(build_library(n, horizon, dt, variant)))
         self._cost, self._cost_grad, self._convex = lib.dmpc_cost, lib.dmpc_cost_grad, lib.dmpc_convex
@@ -172,7 +172,7 @@ class CompiledCost:
 
     @property
     def scale(self) -> float:
-        return float(self._p[-1])
+        return float(CostParameters.unpack(self._p, self.n).scale)
 
     def set_state(self, z: np.ndarray) -> None:
         """Bind the measured formation state z(t), (N, 3)."""

@@ -33,11 +33,7 @@ class FormationTask:
 
     def desired_poses(self) -> np.ndarray:
         """Each robot's goal pose in the inertial frame, (N, 3)."""
-        gx, gy, gth = self.goal
-        c, s = math.cos(gth), math.sin(gth)
-        rot = np.array([[c, -s], [s, c]])  # R frame -> inertial frame
-        pos = np.array([gx, gy]) + self.offsets @ rot.T
-        return np.column_stack([pos, np.full(self.n, gth)])
+        return placement(self.goal, self.offsets)
 
     def output_error(self, z: np.ndarray) -> float:
         """Δy = ‖y^R(z, θ̂_d) − y_d^R‖₂ (eq. 4 and 6), the paper's overall output error."""
@@ -49,18 +45,52 @@ class FormationTask:
         return float(np.linalg.norm(y_r(np.asarray(z, dtype=float)) - y_r(self.desired_poses())))
 
     def cost_parameters(self, weights: Weights, scale: float = 1.0) -> np.ndarray:
-        """Parameter vector p of the compiled cost: [θ̂_d, x̂_d^R, ŷ_d^R, offsets, q, r, scale]."""
+        """Parameter vector p of the compiled cost, laid out by :class:`CostParameters`."""
         gx, gy, gth = self.goal
         c, s = math.cos(gth), math.sin(gth)
         xr, yr = c * gx + s * gy, -s * gx + c * gy  # eq. 5 applied to the goal centre
-        return np.concatenate(
-            [[gth, xr, yr], self.offsets.ravel(), weights.q, weights.r, [scale]]
-        ).astype(float)
+        return CostParameters(gth, xr, yr, tuple(map(tuple, self.offsets)), weights.q, weights.r, scale).vector()
 
 
-def n_parameters(n: int) -> int:
-    """Length of the cost parameter vector for N robots."""
-    return 3 + 2 * n + 3 + 2 + 1
+def placement(centre: tuple[float, float, float], offsets: np.ndarray) -> np.ndarray:
+    """Robot poses (N, 3) at their desired placement around a centre pose (offsets in its frame)."""
+    x, y, th = centre
+    c, s = math.cos(th), math.sin(th)
+    rot = np.array([[c, -s], [s, c]])  # R frame -> inertial frame
+    pos = np.array([x, y]) + np.asarray(offsets) @ rot.T
+    return np.column_stack([pos, np.full(len(offsets), th)])
+
+
+@dataclass(frozen=True)
+class CostParameters:
+    """The runtime parameters p of J, and their one layout in the flat vector of the compiled cost.
+
+    Layout: [θ̂_d, x̂_d^R, ŷ_d^R, (x_{ẑ→j,d}, y_{ẑ→j,d}) for j = 1..N, d1, d2, d3, r1, r2, scale].
+    :meth:`unpack` reads the same layout from any indexable vector (numpy or CasADi).
+    """
+
+    theta_d: object
+    x_d: object  # x̂_d^R
+    y_d: object  # ŷ_d^R
+    offsets: tuple  # N pairs (x_{ẑ→j,d}, y_{ẑ→j,d})
+    q: tuple  # (d1, d2, d3)
+    r: tuple  # (r1, r2)
+    scale: object
+
+    @staticmethod
+    def size(n: int) -> int:
+        """Length of the vector for N robots."""
+        return 3 + 2 * n + 3 + 2 + 1
+
+    @classmethod
+    def unpack(cls, p, n: int) -> "CostParameters":
+        k = 3 + 2 * n
+        offsets = tuple((p[3 + 2 * j], p[4 + 2 * j]) for j in range(n))
+        return cls(p[0], p[1], p[2], offsets, (p[k], p[k + 1], p[k + 2]), (p[k + 3], p[k + 4]), p[k + 5])
+
+    def vector(self) -> np.ndarray:
+        return np.concatenate([[self.theta_d, self.x_d, self.y_d], np.ravel(self.offsets), self.q, self.r,
+                               [self.scale]]).astype(float)
 
 
 def euler_step(z, u, dt, xp):
@@ -88,22 +118,21 @@ def output_map(poses, theta_d, xp):
 
 
 def stage_cost(poses, inputs, p, xp):
-    """Non-quadratic stage cost l(z, u) of eq. 8-11 (scaled by p[-1]).
+    """Non-quadratic stage cost l(z, u) of eq. 8-11, times the solver scale; p laid out by CostParameters.
 
     x-type and θ errors enter with exponent 4, y errors with exponent 2, inputs with 4.
     """
-    n = len(poses)
-    theta_d, xd, yd = p[0], p[1], p[2]
-    q1, q2, q3 = p[3 + 2 * n], p[4 + 2 * n], p[5 + 2 * n]
-    r1, r2 = p[6 + 2 * n], p[7 + 2 * n]
+    P = CostParameters.unpack(p, len(poses))
+    theta_d, xd, yd = P.theta_d, P.x_d, P.y_d
+    (q1, q2, q3), (r1, r2) = P.q, P.r
     (cx, cy, cth), rel = output_map(poses, theta_d, xp)
     cost = q1 * (cx - xd) ** 4 + q2 * (cy - yd) ** 2 + q3 * (cth - theta_d) ** 4
     for j, (xj, yj, thj) in enumerate(rel):
-        ox, oy = p[3 + 2 * j], p[4 + 2 * j]
+        ox, oy = P.offsets[j]
         cost += q1 * (xj - ox) ** 4 + q2 * (yj - oy) ** 2 + q3 * (thj - theta_d) ** 4
         vj, wj = inputs[j]
         cost += r1 * vj**4 + r2 * wj**4
-    return p[-1] * cost
+    return P.scale * cost
 
 
 def predict(z0, u_i, dt, xp):

@@ -13,20 +13,14 @@ from typing import Any
 
 import numpy as np
 
+from agents.formation import placement
+
 
 def circle_offsets(n: int, radius: float = 1.0, phase: float = 0.0) -> np.ndarray:
     """N offsets equally spaced on a circle; they sum to zero (eq. 7)."""
     a = phase + 2.0 * math.pi * np.arange(n) / n
     off = radius * np.column_stack([np.cos(a), np.sin(a)])
     return off - off.mean(axis=0)  # remove the rounding residue of the sum
-
-
-def placement(centre: tuple[float, float, float], offsets: np.ndarray) -> np.ndarray:
-    """Robot poses (N, 3) at their desired placement around a centre pose."""
-    x, y, th = centre
-    c, s = math.cos(th), math.sin(th)
-    pos = np.array([x, y]) + offsets @ np.array([[c, -s], [s, c]]).T
-    return np.column_stack([pos, np.full(len(offsets), th)])
 
 
 def random_task(seed: int, n: int, extent: float = 20.0, duration_s: float = 200.0,

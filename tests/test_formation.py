@@ -7,8 +7,9 @@ import math
 import numpy as np
 import pytest
 
-from agents.formation import FormationTask
-from cosim.tasks import circle_offsets, placement
+from agents.formation import CostParameters, FormationTask
+from agents.settings import Weights
+from cosim.tasks import circle_offsets
 
 
 @pytest.fixture
@@ -18,11 +19,22 @@ def task():
 
 def test_desired_poses_are_the_offsets_rotated_into_the_inertial_frame(task):
     z = task.desired_poses()
-    np.testing.assert_allclose(z, placement(task.goal, task.offsets))
     np.testing.assert_allclose(z[:, :2].mean(axis=0), task.goal[:2])  # offsets sum to zero
+    np.testing.assert_array_equal(z[:, 2], 0.6)
     c, s = math.cos(0.6), math.sin(0.6)
-    np.testing.assert_allclose(z[0, :2] - task.goal[:2], [c * task.offsets[0, 0] - s * task.offsets[0, 1],
-                                                           s * task.offsets[0, 0] + c * task.offsets[0, 1]])
+    for (ox, oy), (x, y, _) in zip(task.offsets, z):
+        np.testing.assert_allclose([x - 1.0, y + 2.0], [c * ox - s * oy, s * ox + c * oy], atol=1e-15)
+
+
+def test_cost_parameters_round_trip_through_their_layout(task):
+    p = task.cost_parameters(Weights(q=(1.0, 2.0, 3.0), r=(4.0, 5.0)), scale=7.0)
+    assert len(p) == CostParameters.size(3) == 15
+    P = CostParameters.unpack(p, 3)
+    assert (P.theta_d, P.q, P.r, P.scale) == (0.6, (1.0, 2.0, 3.0), (4.0, 5.0), 7.0)
+    np.testing.assert_array_equal(np.array(P.offsets), task.offsets)
+    c, s = math.cos(0.6), math.sin(0.6)  # the goal centre in the R frame (eq. 5)
+    assert (P.x_d, P.y_d) == pytest.approx((c * 1.0 - s * 2.0, -s * 1.0 - c * 2.0), abs=1e-15)
+    np.testing.assert_array_equal(P.vector(), p)
 
 
 def test_output_error_of_a_rigid_shift_is_the_shift(task):
