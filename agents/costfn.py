@@ -25,7 +25,7 @@ from agents.formation import CostParameters, predict, trajectory_cost
 from dmpc.errors import RunError
 
 # Bump when the generated code changes meaning, so stale caches are not reused.
-_CODEGEN_VERSION = "4"
+_CODEGEN_VERSION = "5"
 
 _WRAPPER = r"""
 /* Flat-pointer entry points so ctypes needs no pointer arrays per call. */
@@ -52,6 +52,21 @@ CASADI_SYMBOL_EXPORT int dmpc_convex(const double* z0, const double* u, const do
   return convex(arg, res, dmpc_iw, dmpc_w, 0);
 }}
 
+CASADI_SYMBOL_EXPORT int dmpc_direction(const double* z0, const double* u, const double* p,
+                                        const double* lo, const double* hi,
+                                        double* J, double* nu, double* slope) {{
+  const casadi_real* arg[{arg}] = {{z0, u, p, lo, hi}};
+  casadi_real* res[{res}] = {{J, nu, slope}};
+  return direction(arg, res, dmpc_iw, dmpc_w, 0);
+}}
+
+CASADI_SYMBOL_EXPORT int dmpc_trial(const double* z0, const double* u, const double* nu,
+                                    const double* a, const double* p, double* J) {{
+  const casadi_real* arg[{arg}] = {{z0, u, nu, a, p}};
+  casadi_real* res[{res}] = {{J}};
+  return trial(arg, res, dmpc_iw, dmpc_w, 0);
+}}
+
 """
 
 
@@ -70,8 +85,15 @@ def _nested(v: ca.SX, n: int, horizon: int) -> list[list[tuple]]:
             for i in range(n)]
 
 
+def _per_robot(x: ca.SX, n: int, horizon: int) -> ca.SX:
+    """x (N values) repeated over each robot's 2H inputs."""
+    return ca.vertcat(*[ca.repmat(x[i], 2 * horizon, 1) for i in range(n)])
+
+
 def _functions(n: int, horizon: int, dt: float, variant: str) -> tuple[ca.Function, ...]:
-    """cost(z0, u, p) -> J; cost_grad -> (J, ∇_u J); convex(z0, u, γ, w, p) -> (J̃_1..J̃_N, J_new).
+    """cost(z0, u, p) -> J; cost_grad -> (J, ∇_u J); convex(z0, u, γ, w, p) -> (J̃_1..J̃_N, J_new);
+    direction(z0, u, p, lo, hi) -> (J, ν, ∇_jJᵀν_j per robot j) with ν = P(u − ∇J) − u (eq. 13);
+    trial(z0, u, ν, a, p) -> J(u + a_j ν_j), robot j stepped by a_j (the Armijo trial, eq. 14).
 
     ``convex`` serves the convex-like check (eq. 17): J̃_j of u with only robot j
     stepped by γ_j, and J of u + Σ w_j γ_j. Each robot's three predictions (at
@@ -94,11 +116,19 @@ def _functions(n: int, horizon: int, dt: float, variant: str) -> tuple[ca.Functi
         inputs = [stepped[i] if i == j else U[i] for i in range(n)]
         singles.append(trajectory_cost(traj, inputs, p, variant, ca))
     new = trajectory_cost([predict(zr[i], weighted[i], dt, ca) for i in range(n)], weighted, p, variant, ca)
+    lo, hi, nu, a = ca.SX.sym("lo", 2), ca.SX.sym("hi", 2), ca.SX.sym("nu", 2 * n * horizon), ca.SX.sym("a", n)
+    grad = ca.gradient(J, u)
+    step = ca.fmin(ca.fmax(u - grad, ca.repmat(lo, n * horizon, 1)), ca.repmat(hi, n * horizon, 1)) - u
+    block = [slice(2 * horizon * i, 2 * horizon * (i + 1)) for i in range(n)]
+    slopes = ca.vertcat(*[ca.dot(grad[b], step[b]) for b in block])
+    stepped_all = u + _per_robot(a, n, horizon) * nu
     return (
         ca.Function("cost", [z0, u, p], [J]),
         ca.Function("cost_grad", [z0, u, p], [J, ca.gradient(J, u)]),
         # the N + 1 costs share sub-expressions that only CSE finds (~25 % fewer instructions)
         ca.Function("convex", [z0, u, gamma, w, p], [ca.cse(ca.vertcat(*singles, new))]),
+        ca.Function("direction", [z0, u, p, lo, hi], [J, step, slopes]),
+        ca.Function("trial", [z0, u, nu, a, p], [ca.substitute(J, u, stepped_all)]),
     )
 
 
@@ -141,7 +171,9 @@ def _load(path: str) -> ctypes.CDLL:
     lib.dmpc_cost.argtypes = [ptr] * 4
     lib.dmpc_cost_grad.argtypes = [ptr] * 5
     lib.dmpc_convex.argtypes = [ptr] * 6
-    for f in (lib.dmpc_cost, lib.dmpc_cost_grad, lib.dmpc_convex):
+    lib.dmpc_direction.argtypes = [ptr] * 8
+    lib.dmpc_trial.argtypes = [ptr] * 6
+    for f in (lib.dmpc_cost, lib.dmpc_cost_grad, lib.dmpc_convex, lib.dmpc_direction, lib.dmpc_trial):
         f.restype = ctypes.c_int
     return lib
 
@@ -159,6 +191,7 @@ class CompiledCost:
         self.n, self.horizon = n, horizon
         lib = _load(str(build_library(n, horizon, dt, variant)))
         self._cost, self._cost_grad, self._convex = lib.dmpc_cost, lib.dmpc_cost_grad, lib.dmpc_convex
+        self._direction, self._trial = lib.dmpc_direction, lib.dmpc_trial
         self._z0 = np.zeros(3 * n)
         self._p = np.array(params, dtype=float)
         self._u = np.zeros((n, horizon, 2))
@@ -167,39 +200,70 @@ class CompiledCost:
         self._gamma = np.zeros((n, horizon, 2))
         self._w = np.zeros(n)
         self._out = np.zeros(n + 1)
-        names = ("_z0", "_p", "_u", "_J", "_g", "_gamma", "_w", "_out")
-        self._a = {k: getattr(self, k).ctypes.data for k in names}
+        self._lo, self._hi = np.full(2, -np.inf), np.full(2, np.inf)
+        self._nu, self._slope, self._a = np.zeros((n, horizon, 2)), np.zeros(n), np.zeros(n)
+        names = ("_z0", "_p", "_u", "_J", "_g", "_gamma", "_w", "_out", "_lo", "_hi", "_nu", "_slope", "_a")
+        a = {k: ctypes.c_void_p(getattr(self, k).ctypes.data) for k in names}  # bound once, passed per call
+        self._args_cost = (a["_z0"], a["_u"], a["_p"], a["_J"])
+        self._args_grad = (a["_z0"], a["_u"], a["_p"], a["_J"], a["_g"])
+        self._args_convex = (a["_z0"], a["_u"], a["_gamma"], a["_w"], a["_p"], a["_out"])
+        self._args_direction = (a["_z0"], a["_u"], a["_p"], a["_lo"], a["_hi"], a["_J"], a["_nu"], a["_slope"])
+        self._args_trial = (a["_z0"], a["_u"], a["_nu"], a["_a"], a["_p"], a["_J"])
+
+    @property
+    def parameters(self) -> CostParameters:
+        return CostParameters.unpack(self._p, self.n)
 
     @property
     def scale(self) -> float:
-        return float(CostParameters.unpack(self._p, self.n).scale)
+        return float(self.parameters.scale)
 
     def set_state(self, z: np.ndarray) -> None:
         """Bind the measured formation state z(t), (N, 3)."""
         self._z0[:] = np.asarray(z, dtype=float).ravel()
 
+    def set_bounds(self, lower: np.ndarray, upper: np.ndarray) -> None:
+        """Bind the input box U_i = [lower, upper] (per (v, ω)) that :meth:`direction` projects onto."""
+        self._lo[:], self._hi[:] = lower, upper
+
     def value(self, u: np.ndarray) -> float:
         """Scaled J̃(z(t), u)."""
         np.copyto(self._u, u)
-        a = self._a
-        if self._cost(a["_z0"], a["_u"], a["_p"], a["_J"]):
+        if self._cost(*self._args_cost):
             raise CostError("evaluating J failed")
-        return float(self._J[0])
+        return self._J.item()
 
     def value_and_gradient(self, u: np.ndarray) -> tuple[float, np.ndarray]:
         """Scaled J̃ and its gradient with respect to every robot's inputs."""
         np.copyto(self._u, u)
-        a = self._a
-        if self._cost_grad(a["_z0"], a["_u"], a["_p"], a["_J"], a["_g"]):
+        if self._cost_grad(*self._args_grad):
             raise CostError("evaluating ∇J failed")
-        return float(self._J[0]), self._g
+        return self._J.item(), self._g
 
     def convex_costs(self, u: np.ndarray, gamma: np.ndarray, w: np.ndarray) -> np.ndarray:
         """Scaled (J̃(ũ_1), …, J̃(ũ_N), J̃(u + Σ_j w_j γ_j)) for the convex-like check (eq. 17)."""
         np.copyto(self._u, u)
         np.copyto(self._gamma, gamma)
         np.copyto(self._w, w)
-        a = self._a
-        if self._convex(a["_z0"], a["_u"], a["_gamma"], a["_w"], a["_p"], a["_out"]):
+        if self._convex(*self._args_convex):
             raise CostError("evaluating the convex-like check failed")
         return self._out.copy()
+
+    def direction(self, u: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
+        """J̃(u), every robot's projected-gradient direction ν_j = P(u_j − ∇_j J̃) − u_j (eq. 13)
+        and slope ∇_j J̃ᵀν_j, (N,). ν and the slopes are views of internal buffers, valid until
+        the next call; :meth:`trial_value` steps along this ν from this u.
+        """
+        np.copyto(self._u, u)
+        if self._direction(*self._args_direction):
+            raise CostError("evaluating the descent direction failed")
+        return self._J.item(), self._nu, self._slope
+
+    def trial_value(self, i: int, alpha: float) -> float:
+        """J̃ with robot i's inputs at u_i + α ν_i, the u and ν of the latest :meth:`direction`."""
+        self._a[i] = alpha
+        failed = self._trial(*self._args_trial)
+        self._a[i] = 0.0
+        if failed:
+            raise CostError("evaluating an Armijo trial failed")
+        return self._J.item()

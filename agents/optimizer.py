@@ -13,6 +13,7 @@ worst-direction elimination, eq. 17-20).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Mapping, Optional
 
@@ -21,6 +22,9 @@ import numpy as np
 from agents.costfn import CompiledCost
 from agents.settings import ControllerSettings
 
+#: unit roundoff of float64 (IEEE 754 binary64: 2^-52)
+EPS = float(np.finfo(float).eps)
+
 
 @dataclass
 class IterationStats:
@@ -28,6 +32,7 @@ class IterationStats:
 
     iterations: int = 0
     armijo_failures: int = 0  # no sufficient decrease within max_backtracks -> γ_i = 0
+    unresolved: int = 0  # searches ended because no decrease could be resolved above J's rounding -> γ_i = 0
     eliminations: int = 0  # directions removed by the convex-like check
     backtracks: int = 0
 
@@ -52,13 +57,17 @@ class DistributedOptimizer:
         self._started = False
         self._gamma = np.zeros_like(self.view)
         self._cand = np.zeros_like(self.view)
-        self._heard = np.zeros(self.n, dtype=bool)
-        self._trial = np.zeros_like(self.view)
+        self.cost.set_bounds(self.lower, self.upper)
+        self._w0 = np.full(self.n, 1.0 / self.n)
+        p = self.cost.parameters
+        self._rounding_per_metre = EPS * math.sqrt(p.scale * p.q[1])  # see _rounding_level
+        self._rounding = 0.0
 
     # -- time step -------------------------------------------------------------------------
     def start_step(self, z: np.ndarray) -> None:
         """Bind the measured state z(t) and warm-start the view (eq. 21)."""
         self.cost.set_state(z)
+        self._rounding = self._rounding_per_metre * float(np.max(np.abs(z)))
         if not self._started:
             # u^[0](·|0) ≠ 0 helps convergence (paper section 3.2).
             self.view[:] = self.settings.initial_guess_fraction * self.upper
@@ -78,27 +87,39 @@ class DistributedOptimizer:
     # -- one iteration ---------------------------------------------------------------------
     def propose(self) -> np.ndarray:
         """Own candidate u_i^[p+1] = u_i^[p] + w_i α_i ν_i with w_i = 1/N (eq. 13-16)."""
-        i, u = self.i, self.view
-        j0, grad = self.cost.value_and_gradient(u)
-        g = grad[i]
-        nu = np.minimum(np.maximum(u[i] - g, self.lower), self.upper) - u[i]  # ν = P(u - ∇_i J̃) - u
-        slope = float(np.vdot(g, nu))  # ∇_i J̃ᵀν ≤ 0
+        j0, nu, slopes = self.cost.direction(self.view)  # ν = P(u - ∇J̃) - u, ∇_i J̃ᵀν_i ≤ 0
         self.last_cost = j0
-        alpha = self._armijo(j0, nu, slope)
+        alpha = self._armijo(j0, slopes.item(self.i))
         self.stats.iterations += 1
-        return u[i] + (alpha / self.n) * nu
+        return self.view[self.i] + (alpha / self.n) * nu[self.i]
 
-    def _armijo(self, j0: float, nu: np.ndarray, slope: float) -> float:
-        """Largest α = ᾱβ^q with J̃(u) - J̃(u_i + αν) ≥ -σ α ∇J̃ᵀν (eq. 14), else 0."""
+    def _rounding_level(self, j0: float) -> float:
+        """The least rounding error of J̃ = j0 at the bound state (docs/algorithm.md).
+
+        A y-type term d2·s·e² (eq. 9-10) whose error e = a − b is the difference of
+        coordinates of size X carries δe ≥ eps·X/2 and so δ(d2·s·e²) = 2·sqrt(d2·s·l)·δe;
+        with that one term holding all of J̃ this is eps·X·sqrt(d2·s·J̃).
+        """
+        return self._rounding * math.sqrt(j0)
+
+    def _armijo(self, j0: float, slope: float) -> float:
+        """Largest α = ᾱβ^q with J̃(u) - J̃(u_i + αν) ≥ -σ α ∇J̃ᵀν (eq. 14), else 0.
+
+        The search ends early once the required decrease -σα∇J̃ᵀν is below the
+        rounding level of J̃: no α from there on can show a decrease that is not noise.
+        """
         s = self.settings
         if slope >= 0.0:  # already stationary within the bounds
             return 0.0
-        trial = self._trial
-        np.copyto(trial, self.view)
+        floor = self._rounding_level(j0)
         alpha = s.alpha_bar
         for q in range(s.max_backtracks):
-            trial[self.i] = self.view[self.i] + alpha * nu
-            if j0 - self.cost.value(trial) >= -s.sigma * alpha * slope:
+            required = -s.sigma * alpha * slope
+            if required < floor:
+                self.stats.unresolved += 1
+                self.stats.backtracks += q
+                return 0.0
+            if j0 - self.cost.trial_value(self.i, alpha) >= required:
                 self.stats.backtracks += q
                 return alpha
             alpha *= s.beta
@@ -115,27 +136,37 @@ class DistributedOptimizer:
         recovered from this agent's own view, γ_j = (u_j^[p+1] - u_j^[p]) / w_j.
         """
         n, u, gamma, cand = self.n, self.view, self._gamma, self._cand
-        heard = self._heard
+        missing = []
         for j in range(n):
             c = candidates.get(j)
-            heard[j] = c is not None
-            if heard[j]:
+            if c is None:
+                missing.append(j)
+            else:
                 cand[j] = c
         np.maximum(cand, self.lower, out=cand)
         np.minimum(cand, self.upper, out=cand)
         np.subtract(cand, u, out=gamma)
         gamma *= n
-        gamma[~heard] = 0.0
-        w = np.full(n, 1.0 / n)
+        for j in missing:
+            gamma[j] = 0.0
+        w = self._w0
         costs = self.cost.convex_costs(u, gamma, w)
         j_single, j_new = costs[:n], costs[n]  # J̃(ũ_j): only robot j takes its full step
-        active = np.ones(n, dtype=bool)
-        while active.sum() > 1 and j_new > float(w @ j_single):
-            worst = int(np.argmax(np.where(active, j_single, -np.inf)))
-            active[worst] = False
+        if j_new > float(w @ j_single):
+            w, j_new = self._eliminate(j_single, j_new)
+        u += w[:, None, None] * gamma
+        self.last_cost = j_new
+
+    def _eliminate(self, j_single: np.ndarray, j_new: float) -> tuple[np.ndarray, float]:
+        """Remove the worst directions until J̃(u + Σ w_j γ_j) ≤ Σ w_j J̃(ũ_j) (eq. 19-20)."""
+        w, ranked = self._w0.copy(), j_single.copy()
+        for _ in range(self.n - 1):
+            worst = int(np.argmax(ranked))
+            ranked[worst] = -np.inf
             w[worst] = 0.0
             w /= w.sum()
             self.stats.eliminations += 1
-            j_new = self.cost.value(u + w[:, None, None] * gamma)
-        u += w[:, None, None] * gamma
-        self.last_cost = j_new
+            j_new = self.cost.value(self.view + w[:, None, None] * self._gamma)
+            if j_new <= float(w @ j_single):
+                break
+        return w, j_new

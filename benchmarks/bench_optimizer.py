@@ -1,38 +1,137 @@
 """Time per agent-iteration (gradient + line search + convex-like check) and closed-loop speed.
 
-Baseline, same run: the identical iteration with J and ∇J evaluated through a plain
-CasADi ``Function`` call instead of the compiled C behind ctypes.
-Bars (issue 2): ≤ 0.3 ms per agent-iteration at N = 2; ≥ 200x real time for the
-N = 2 paper example inproc; ≥ 50x at N = 6.
+Baseline, in the same run: today's code path before the faster controller (issue 10,
+item 6) -- the iteration as it was (``LegacyOptimizer``, an Armijo search bounded only
+by ``max_backtracks``) over the cost layer as it was (``LegacyCost``) -- and, for the
+agent-iteration, a plain CasADi ``Function`` call instead of the compiled C.
+The machine may be loaded: every figure is the best of several repeats, and the
+ratio old/new is printed beside it.
+Standards (issue 10): ≤ 25 µs per agent-iteration at N = 2; closed loop ≥ 1500x real
+time for the N = 2 paper example inproc, ≥ 250x for N = 6.
 
-    .venv/bin/python benchmarks/bench_optimizer.py
+    .venv/bin/python benchmarks/bench_optimizer.py [--repeats R]
 """
 
 from __future__ import annotations
 
+import argparse
+import contextlib
 import time
 
 import numpy as np
 
-from agents.costfn import CompiledCost, _functions
+import cosim.wiring
+from agents.costfn import CompiledCost, CostError, _functions
 from agents.formation import FormationTask
 from agents.optimizer import DistributedOptimizer
 from agents.settings import ControllerSettings, Weights
-from cosim.config import PROJECT_ROOT, load_scenario, validate_scenario
+from cosim.config import load_scenario, validate_scenario
 from cosim.engines.inproc import run_inproc
 from cosim.tasks import circle_offsets, random_task
 
 CTRL = ControllerSettings()
 
 
-class CasadiFunctionCost(CompiledCost):
-    """Same interface as CompiledCost, evaluated by calling CasADi Functions from Python."""
+class LegacyCost(CompiledCost):
+    """The compiled cost's Python layer as it was: pointers looked up per call, numpy scalars."""
+
+    def __init__(self, *args):
+        super().__init__(*args)
+        self._a = {k: getattr(self, k).ctypes.data for k in ("_z0", "_p", "_u", "_J", "_g", "_gamma", "_w", "_out")}
+
+    def value(self, u):
+        np.copyto(self._u, u)
+        a = self._a
+        if self._cost(a["_z0"], a["_u"], a["_p"], a["_J"]):
+            raise CostError("evaluating J failed")
+        return float(self._J[0])
+
+    def value_and_gradient(self, u):
+        np.copyto(self._u, u)
+        a = self._a
+        if self._cost_grad(a["_z0"], a["_u"], a["_p"], a["_J"], a["_g"]):
+            raise CostError("evaluating ∇J failed")
+        return float(self._J[0]), self._g
+
+    def convex_costs(self, u, gamma, w):
+        np.copyto(self._u, u)
+        np.copyto(self._gamma, gamma)
+        np.copyto(self._w, w)
+        a = self._a
+        if self._convex(a["_z0"], a["_u"], a["_gamma"], a["_w"], a["_p"], a["_out"]):
+            raise CostError("evaluating the convex-like check failed")
+        return self._out.copy()
+
+
+class LegacyOptimizer(DistributedOptimizer):
+    """Algorithm 1 as it was: Armijo bounded only by max_backtracks, the check on numpy masks."""
+
+    def __post_init__(self):
+        super().__post_init__()
+        self._trial = np.zeros_like(self.view)
+
+    def propose(self):
+        i, u = self.i, self.view
+        j0, grad = self.cost.value_and_gradient(u)
+        g = grad[i]
+        nu = np.minimum(np.maximum(u[i] - g, self.lower), self.upper) - u[i]
+        slope = float(np.vdot(g, nu))
+        self.last_cost = j0
+        alpha = self._armijo(j0, nu, slope)
+        self.stats.iterations += 1
+        return u[i] + (alpha / self.n) * nu
+
+    def _armijo(self, j0, nu, slope):
+        s = self.settings
+        if slope >= 0.0:
+            return 0.0
+        trial = self._trial
+        np.copyto(trial, self.view)
+        alpha = s.alpha_bar
+        for q in range(s.max_backtracks):
+            trial[self.i] = self.view[self.i] + alpha * nu
+            if j0 - self.cost.value(trial) >= -s.sigma * alpha * slope:
+                self.stats.backtracks += q
+                return alpha
+            alpha *= s.beta
+        self.stats.armijo_failures += 1
+        self.stats.backtracks += s.max_backtracks
+        return 0.0
+
+    def update(self, candidates):
+        n, u, gamma, cand = self.n, self.view, self._gamma, self._cand
+        heard = np.zeros(n, dtype=bool)
+        for j in range(n):
+            c = candidates.get(j)
+            heard[j] = c is not None
+            if heard[j]:
+                cand[j] = c
+        np.maximum(cand, self.lower, out=cand)
+        np.minimum(cand, self.upper, out=cand)
+        np.subtract(cand, u, out=gamma)
+        gamma *= n
+        gamma[~heard] = 0.0
+        w = np.full(n, 1.0 / n)
+        costs = self.cost.convex_costs(u, gamma, w)
+        j_single, j_new = costs[:n], costs[n]
+        active = np.ones(n, dtype=bool)
+        while active.sum() > 1 and j_new > float(w @ j_single):
+            worst = int(np.argmax(np.where(active, j_single, -np.inf)))
+            active[worst] = False
+            w[worst] = 0.0
+            w /= w.sum()
+            self.stats.eliminations += 1
+            j_new = self.cost.value(u + w[:, None, None] * gamma)
+        u += w[:, None, None] * gamma
+        self.last_cost = j_new
+
+
+class CasadiFunctionCost(LegacyCost):
+    """Same interface, evaluated by calling CasADi Functions from Python."""
 
     def __init__(self, n, horizon, dt, variant, params):
-        self.n, self.horizon = n, horizon
+        super().__init__(n, horizon, dt, variant, params)
         self._cost_f, self._grad_f, self._convex_f = _functions(n, horizon, dt, variant)
-        self._p = np.array(params, dtype=float)
-        self._z0 = np.zeros(3 * n)
 
     def value(self, u):
         return float(self._cost_f(self._z0, u.ravel(), self._p))
@@ -45,32 +144,54 @@ class CasadiFunctionCost(CompiledCost):
         return np.asarray(self._convex_f(self._z0, u.ravel(), gamma.ravel(), w, self._p)).ravel()
 
 
-def per_iteration(cost_cls, n: int, repeats: int) -> float:
-    """Mean seconds of one agent's propose() + update() at a mid-manoeuvre state."""
+PATHS = {"new": (DistributedOptimizer, CompiledCost), "old": (LegacyOptimizer, LegacyCost)}
+
+
+def per_iteration(opt_cls, cost_cls, n: int, count: int, repeats: int) -> float:
+    """Best-of-repeats seconds of one agent's propose() + update() at a mid-manoeuvre state."""
     rng = np.random.default_rng(n)
     task = FormationTask((0.0, 0.0, 0.0), circle_offsets(n))
     params = task.cost_parameters(Weights(), CTRL.cost_scale)
-    cost = cost_cls(n, CTRL.horizon, CTRL.dt, CTRL.cost_variant, params)
-    opt = DistributedOptimizer(0, n, cost, CTRL)
+    opt = opt_cls(0, n, cost_cls(n, CTRL.horizon, CTRL.dt, CTRL.cost_variant, params), CTRL)
     z = np.column_stack([rng.uniform(-5, 5, (n, 2)), rng.uniform(-3, 3, n)])
     opt.start_step(z)
     others = {j: opt.view[j] + 0.001 for j in range(1, n)}
     start = opt.view.copy()
-    t = time.perf_counter()
+    best = np.inf
     for _ in range(repeats):
-        opt.view[:] = start
-        own = opt.propose()
-        opt.update({0: own, **others})
-    return (time.perf_counter() - t) / repeats
-
-
-def real_time_factor(s) -> float:
-    run_inproc(s)  # warm: compile/load the cost
-    best = 0.0
-    for _ in range(3):
-        rec = run_inproc(s)
-        best = max(best, rec.summary()["real_time_factor"])
+        t = time.perf_counter()
+        for _ in range(count):
+            opt.view[:] = start
+            own = opt.propose()
+            opt.update({0: own, **others})
+        best = min(best, (time.perf_counter() - t) / count)
     return best
+
+
+@contextlib.contextmanager
+def code_path(name: str):
+    """Build the scenario's agents with the named optimizer and cost classes."""
+    saved = cosim.wiring.DistributedOptimizer, cosim.wiring.CompiledCost
+    cosim.wiring.DistributedOptimizer, cosim.wiring.CompiledCost = PATHS[name]
+    try:
+        yield
+    finally:
+        cosim.wiring.DistributedOptimizer, cosim.wiring.CompiledCost = saved
+
+
+def closed_loop(s, repeats: int) -> dict[str, tuple[float, float]]:
+    """Per code path: best real-time factor of interleaved repeats, and the final cost."""
+    best, final = {k: 0.0 for k in PATHS}, {}
+    for name in PATHS:
+        with code_path(name):
+            run_inproc(s)  # warm: compile/load the cost
+    for _ in range(repeats):
+        for name in PATHS:
+            with code_path(name):
+                summary = run_inproc(s).summary()
+            best[name] = max(best[name], summary["real_time_factor"])
+            final[name] = summary["final_cost"]
+    return {k: (best[k], final[k]) for k in PATHS}
 
 
 def verdict(ok: bool) -> str:
@@ -78,23 +199,26 @@ def verdict(ok: bool) -> str:
 
 
 def main() -> None:
-    print("agent-iteration (gradient + Armijo + convex-like check), H = 20")
-    print(f"{'N':>3} {'compiled C':>12} {'CasADi Function':>16} {'speed-up':>9}")
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeats", type=int, default=5, help="repeats per figure (the best is kept)")
+    args = ap.parse_args()
+    print(f"agent-iteration (gradient + Armijo + convex-like check), H = 20, best of {args.repeats}")
+    print(f"{'N':>3} {'new':>10} {'old':>10} {'old/new':>8} {'CasADi Function':>16}")
     for n in (2, 4, 6):
-        fast = per_iteration(CompiledCost, n, 2000)
-        slow = per_iteration(CasadiFunctionCost, n, 200)
-        bar = f"  bar ≤ 0.3 ms: {verdict(fast <= 0.3e-3)}" if n == 2 else ""
-        print(f"{n:>3} {fast * 1e3:>10.3f}ms {slow * 1e3:>14.3f}ms {slow / fast:>8.1f}x{bar}")
-    paper = load_scenario(PROJECT_ROOT / "configs/scenarios/paper_example_n2.yaml")
-    paper = validate_scenario({**paper.model_dump(mode="json"), "plant": {"model": "exact_unicycle"}})
+        fast = per_iteration(*PATHS["new"], n, 2000, args.repeats)
+        old = per_iteration(*PATHS["old"], n, 2000, args.repeats)
+        slow = per_iteration(LegacyOptimizer, CasadiFunctionCost, n, 100, 2)
+        bar = f"  standard ≤ 25 µs: {verdict(fast <= 25e-6)}" if n == 2 else ""
+        print(f"{n:>3} {fast * 1e6:>8.1f}µs {old * 1e6:>8.1f}µs {old / fast:>7.2f}x {slow * 1e6:>14.0f}µs{bar}")
+    paper = load_scenario("paper_example_n2", ["plant={model: exact_unicycle}"])
     doc6 = random_task(0, 6, duration_s=100.0)
     doc6["plant"] = {"model": "exact_unicycle"}
-    n6 = validate_scenario(doc6)
-    print("closed loop, inproc, exact plant (best of 3)")
-    rtf2 = real_time_factor(paper)
-    print(f"  N = 2 paper example: {rtf2:7.1f}x real time   bar ≥ 200x: {verdict(rtf2 >= 200)}")
-    rtf6 = real_time_factor(n6)
-    print(f"  N = 6 random task:   {rtf6:7.1f}x real time   bar ≥ 50x:  {verdict(rtf6 >= 50)}")
+    print(f"closed loop, inproc, exact plant (best of {args.repeats}, the code paths interleaved)")
+    for label, s, bar in (("N = 2 paper example", paper, 1500), ("N = 6 random task", validate_scenario(doc6), 250)):
+        res = closed_loop(s, args.repeats)
+        (new, cost_new), (old, cost_old) = res["new"], res["old"]
+        print(f"  {label}: new {new:7.1f}x, old {old:7.1f}x real time ({new / old:.2f}x)   "
+              f"standard ≥ {bar}x: {verdict(new >= bar)}   final cost new {cost_new:.3g}, old {cost_old:.3g}")
 
 
 if __name__ == "__main__":
