@@ -158,14 +158,19 @@ class DistributedOptimizer:
         self.last_cost = j_new
 
     def _eliminate(self, j_single: np.ndarray, j_new: float) -> tuple[np.ndarray, float]:
-        """Remove the worst directions until J̃(u + Σ w_j γ_j) ≤ Σ w_j J̃(ũ_j) (eq. 19-20)."""
+        """Remove the worst directions until J̃(u + Σ w_j γ_j) ≤ Σ w_j J̃(ũ_j) (eq. 19-20).
+
+        With one direction k left, u + γ_k is ũ_k and its cost is J̃(ũ_k), already known.
+        """
         w, ranked = self._w0.copy(), j_single.copy()
-        for _ in range(self.n - 1):
-            worst = int(np.argmax(ranked))
+        for left in range(self.n - 1, 0, -1):
+            worst = int(ranked.argmax())
             ranked[worst] = -np.inf
             w[worst] = 0.0
             w /= w.sum()
             self.stats.eliminations += 1
+            if left == 1:
+                return w, float(j_single[w.argmax()])
             j_new = self.cost.value(self.view + w[:, None, None] * self._gamma)
             if j_new <= float(w @ j_single):
                 break

@@ -4,8 +4,9 @@ Baseline, in the same run: today's code path before the faster controller (issue
 item 6) -- the iteration as it was (``LegacyOptimizer``, an Armijo search bounded only
 by ``max_backtracks``) over the cost layer as it was (``LegacyCost``) -- and, for the
 agent-iteration, a plain CasADi ``Function`` call instead of the compiled C.
-The machine may be loaded: every figure is the best of several repeats, and the
-ratio old/new is printed beside it.
+The machine may be loaded: every figure is the best of several repeats, the
+agent-iteration is timed on this process's CPU time, the closed loop both ways, and
+the ratio of old to new is printed beside it.
 Standards (issue 10): ≤ 25 µs per agent-iteration at N = 2; closed loop ≥ 1500x real
 time for the N = 2 paper example inproc, ≥ 250x for N = 6.
 
@@ -159,12 +160,12 @@ def per_iteration(opt_cls, cost_cls, n: int, count: int, repeats: int) -> float:
     start = opt.view.copy()
     best = np.inf
     for _ in range(repeats):
-        t = time.perf_counter()
+        t = time.process_time()  # CPU time: what other processes take is not ours
         for _ in range(count):
             opt.view[:] = start
             own = opt.propose()
             opt.update({0: own, **others})
-        best = min(best, (time.perf_counter() - t) / count)
+        best = min(best, (time.process_time() - t) / count)
     return best
 
 
@@ -179,19 +180,25 @@ def code_path(name: str):
         cosim.wiring.DistributedOptimizer, cosim.wiring.CompiledCost = saved
 
 
-def closed_loop(s, repeats: int) -> dict[str, tuple[float, float]]:
-    """Per code path: best real-time factor of interleaved repeats, and the final cost."""
-    best, final = {k: 0.0 for k in PATHS}, {}
+def closed_loop(s, repeats: int) -> dict[str, tuple[float, float, float]]:
+    """Per code path: best real-time factor (wall clock, CPU time) of interleaved repeats, final cost.
+
+    The CPU-time factor (T over this process's CPU time) leaves out the time other
+    processes of a loaded machine take from this one.
+    """
+    wall, cpu, final = {k: 0.0 for k in PATHS}, {k: 0.0 for k in PATHS}, {}
     for name in PATHS:
         with code_path(name):
             run_inproc(s)  # warm: compile/load the cost
     for _ in range(repeats):
         for name in PATHS:
             with code_path(name):
+                t = time.process_time()
                 summary = run_inproc(s).summary()
-            best[name] = max(best[name], summary["real_time_factor"])
+                cpu[name] = max(cpu[name], s.duration_s / (time.process_time() - t))
+            wall[name] = max(wall[name], summary["real_time_factor"])
             final[name] = summary["final_cost"]
-    return {k: (best[k], final[k]) for k in PATHS}
+    return {k: (wall[k], cpu[k], final[k]) for k in PATHS}
 
 
 def verdict(ok: bool) -> str:
@@ -216,9 +223,10 @@ def main() -> None:
     print(f"closed loop, inproc, exact plant (best of {args.repeats}, the code paths interleaved)")
     for label, s, bar in (("N = 2 paper example", paper, 1500), ("N = 6 random task", validate_scenario(doc6), 250)):
         res = closed_loop(s, args.repeats)
-        (new, cost_new), (old, cost_old) = res["new"], res["old"]
-        print(f"  {label}: new {new:7.1f}x, old {old:7.1f}x real time ({new / old:.2f}x)   "
-              f"standard ≥ {bar}x: {verdict(new >= bar)}   final cost new {cost_new:.3g}, old {cost_old:.3g}")
+        (new, new_cpu, cost_new), (old, old_cpu, cost_old) = res["new"], res["old"]
+        print(f"  {label}: new {new:7.1f}x, old {old:7.1f}x real time ({new / old:.2f}x); on CPU time "
+              f"new {new_cpu:7.1f}x, old {old_cpu:7.1f}x ({new_cpu / old_cpu:.2f}x)   standard ≥ {bar}x: "
+              f"{verdict(new >= bar)}   final cost new {cost_new:.3g}, old {cost_old:.3g}")
 
 
 if __name__ == "__main__":
