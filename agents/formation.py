@@ -161,7 +161,3 @@ def horizon_cost(z0, u, p, dt, variant, xp):
     trajectories = [predict(z0[i], u[i], dt, xp) for i in range(len(z0))]
     return trajectory_cost(trajectories, u, p, variant, xp)
 
-
-def reference_cost(z0: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float, variant: str) -> float:
-    """Plain-numpy evaluation of J, the independent check of the compiled cost."""
-    return float(horizon_cost([tuple(r) for r in z0], u.tolist(), p, dt, variant, np))

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -115,3 +116,48 @@ def test_no_step_at_the_set_point():
     o.start_step(task.desired_poses())
     o.view[:] = 0.0  # J = 0 and ∇J = 0: the formation is at rest at its goal
     np.testing.assert_array_equal(o.propose(), np.zeros((H, 2)))
+
+
+def test_worst_direction_is_eliminated_when_the_check_fails():
+    """Eq. 19-20: J̃(u + Σ w_j γ_j) > Σ w_j J̃(ũ_j) here, so the worse of the two steps is dropped."""
+    task = FormationTask((0.0, 0.0, 0.0), circle_offsets(2))
+    cost = CompiledCost(2, H, CTRL.dt, CTRL.cost_variant, task.cost_parameters(Weights(), CTRL.cost_scale))
+    o = DistributedOptimizer(0, 2, cost, CTRL)
+    rng = np.random.default_rng(2)
+    o.start_step(np.column_stack([rng.uniform(-5, 5, (2, 2)), rng.uniform(-3, 3, 2)]))
+    u = o.view.copy()
+    own, peer = o.propose(), u[1] + 0.001
+    gamma = np.stack([own - u[0], peer - u[1]]) * 2  # γ_j = (u_j^[p+1] - u_j^[p]) / w_j
+    singles = [cost.value(u + np.stack([gamma[0], 0 * gamma[1]])), cost.value(u + np.stack([0 * gamma[0], gamma[1]]))]
+    blended = cost.value(u + gamma / 2)
+    assert blended > (singles[0] + singles[1]) / 2  # the convex-like check fails: elimination must run
+    o.update({0: own, 1: peer})
+    assert o.stats.eliminations == 1
+    keep = int(np.argmin(singles))  # the worst direction (largest J̃(ũ_j)) goes, the other takes its full step
+    expected = u.copy()
+    expected[keep] += gamma[keep]
+    np.testing.assert_allclose(o.view, expected, rtol=0, atol=1e-15)
+    assert o.last_cost == pytest.approx(singles[keep], rel=1e-14) and o.last_cost < blended
+
+
+def test_search_ends_when_no_decrease_can_be_resolved():
+    """Near convergence far from the origin, J̃'s rounding noise exceeds any decrease the search asks for."""
+    task = FormationTask((-15.4, -6.9, 2.5), circle_offsets(2, 1.0, 0.4))
+    cost = CompiledCost(2, H, CTRL.dt, CTRL.cost_variant, task.cost_parameters(Weights(), CTRL.cost_scale))
+    o = DistributedOptimizer(0, 2, cost, CTRL)
+    rng = np.random.default_rng(0)
+    o.start_step(task.desired_poses() + rng.normal(0, 1e-9, (2, 3)))
+    o.view[:] = rng.normal(0, 1e-9, o.view.shape)
+    j0, g = cost.value_and_gradient(o.view)
+    g = g.copy()
+    # measured rounding noise: J̃ at inputs moved by 1e-14 (positions by a few ulps), the linear part removed
+    # (the quadratic part, ~d2·s·(Hδt·1e-14)², is 1e-17, below the noise)
+    noise = np.std([cost.value(o.view + d) - j0 - np.vdot(g, d)
+                    for d in rng.normal(0, 1e-14, (200, *o.view.shape))])
+    floor = o._rounding_level(j0)
+    assert 0 < floor <= noise  # the estimate is the least rounding, not more
+    nu = np.clip(o.view[0] - g[0], LO, HI) - o.view[0]
+    assert -CTRL.sigma * CTRL.alpha_bar * np.vdot(g[0], nu) < floor  # even ᾱ asks for less than that
+    start = o.view[0].copy()
+    np.testing.assert_array_equal(o.propose(), start)  # no step, and no trial evaluated
+    assert (o.stats.unresolved, o.stats.armijo_failures, o.stats.backtracks) == (1, 0, 0)
