@@ -132,7 +132,7 @@ class CasadiFunctionCost(LegacyCost):
 
     def __init__(self, n, horizon, dt, variant, params):
         super().__init__(n, horizon, dt, variant, params)
-        self._cost_f, self._grad_f, self._convex_f = _functions(n, horizon, dt, variant)
+        self._cost_f, self._grad_f, self._convex_f = _functions(n, horizon, dt, variant)[:3]
 
     def value(self, u):
         return float(self._cost_f(self._z0, u.ravel(), self._p))
