@@ -53,6 +53,7 @@ class Agent:
         # newest candidate of each peer taken this step: (iteration p, decoded u_j)
         self._used: dict[int, tuple[int, np.ndarray]] = {}
         self._own: Optional[np.ndarray] = None
+        self._wire = (codec.wire_id, codec.fingerprint)  # fixed for the run; derived anew per call
 
     def start_step(self, k: int, z: np.ndarray) -> None:
         """Begin step k at the measured formation state z(k), (N, 3)."""
@@ -64,8 +65,9 @@ class Agent:
         """Iteration p: compute, encode and return the own candidate message."""
         self._own = self.opt.propose()
         self.stats.sent += 1
-        return Candidate(sender=self.i, k=self.k, p=p, codec=self.codec.wire_id,
-                         model=self.codec.fingerprint, code=self.codec.pack(self._own))
+        wire_id, fingerprint = self._wire
+        return Candidate(sender=self.i, k=self.k, p=p, codec=wire_id, model=fingerprint,
+                         code=self.codec.pack(self._own))
 
     def admit(self, msgs) -> list[Candidate]:
         """The received candidates that pass this agent's gate (:mod:`agents.gate`); the rest counted."""
