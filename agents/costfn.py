@@ -25,7 +25,7 @@ from agents.formation import CostParameters, predict, trajectory_cost
 from dmpc.errors import RunError
 
 # Bump when the generated code changes meaning, so stale caches are not reused.
-_CODEGEN_VERSION = "5"
+_CODEGEN_VERSION = "6"
 
 _WRAPPER = r"""
 /* Flat-pointer entry points so ctypes needs no pointer arrays per call. */
@@ -60,6 +60,15 @@ CASADI_SYMBOL_EXPORT int dmpc_direction(const double* z0, const double* u, const
   return direction(arg, res, dmpc_iw, dmpc_w, 0);
 }}
 
+CASADI_SYMBOL_EXPORT int dmpc_check(const double* z0, const double* u, const double* cand,
+                                    const double* heard, const double* w, const double* p,
+                                    const double* lo, const double* hi,
+                                    double* gamma, double* out, double* u_new) {{
+  const casadi_real* arg[{arg}] = {{z0, u, cand, heard, w, p, lo, hi}};
+  casadi_real* res[{res}] = {{gamma, out, u_new}};
+  return check(arg, res, dmpc_iw, dmpc_w, 0);
+}}
+
 CASADI_SYMBOL_EXPORT int dmpc_trial(const double* z0, const double* u, const double* nu,
                                     const double* a, const double* p, double* J) {{
   const casadi_real* arg[{arg}] = {{z0, u, nu, a, p}};
@@ -92,6 +101,8 @@ def _per_robot(x: ca.SX, n: int, horizon: int) -> ca.SX:
 
 def _functions(n: int, horizon: int, dt: float, variant: str) -> tuple[ca.Function, ...]:
     """cost(z0, u, p) -> J; cost_grad -> (J, ∇_u J); convex(z0, u, γ, w, p) -> (J̃_1..J̃_N, J_new);
+    check(z0, u, ũ, heard, w, p, lo, hi) -> (γ, the costs of convex, u + Σ w_j γ_j) from the received
+    candidates ũ: γ_j = (clip(ũ_j) − u_j)/(1/N) for robots heard, 0 for the others (eq. 18);
     direction(z0, u, p, lo, hi) -> (J, ν, ∇_jJᵀν_j per robot j) with ν = P(u − ∇J) − u (eq. 13);
     trial(z0, u, ν, a, p) -> J(u + a_j ν_j), robot j stepped by a_j (the Armijo trial, eq. 14).
 
@@ -122,11 +133,17 @@ def _functions(n: int, horizon: int, dt: float, variant: str) -> tuple[ca.Functi
     block = [slice(2 * horizon * i, 2 * horizon * (i + 1)) for i in range(n)]
     slopes = ca.vertcat(*[ca.dot(grad[b], step[b]) for b in block])
     stepped_all = u + _per_robot(a, n, horizon) * nu
+    costs = ca.cse(ca.vertcat(*singles, new))
+    cand, heard = ca.SX.sym("cand", 2 * n * horizon), ca.SX.sym("heard", n)
+    clipped = ca.fmin(ca.fmax(cand, ca.repmat(lo, n * horizon, 1)), ca.repmat(hi, n * horizon, 1))
+    recovered = (clipped - u) * n * _per_robot(heard, n, horizon)
     return (
         ca.Function("cost", [z0, u, p], [J]),
         ca.Function("cost_grad", [z0, u, p], [J, ca.gradient(J, u)]),
         # the N + 1 costs share sub-expressions that only CSE finds (~25 % fewer instructions)
-        ca.Function("convex", [z0, u, gamma, w, p], [ca.cse(ca.vertcat(*singles, new))]),
+        ca.Function("convex", [z0, u, gamma, w, p], [costs]),
+        ca.Function("check", [z0, u, cand, heard, w, p, lo, hi],
+                    [recovered, ca.substitute(costs, gamma, recovered), u + _per_robot(w, n, horizon) * recovered]),
         ca.Function("direction", [z0, u, p, lo, hi], [J, step, slopes]),
         ca.Function("trial", [z0, u, nu, a, p], [ca.substitute(J, u, stepped_all)]),
     )
@@ -173,7 +190,8 @@ def _load(path: str) -> ctypes.CDLL:
     lib.dmpc_convex.argtypes = [ptr] * 6
     lib.dmpc_direction.argtypes = [ptr] * 8
     lib.dmpc_trial.argtypes = [ptr] * 6
-    for f in (lib.dmpc_cost, lib.dmpc_cost_grad, lib.dmpc_convex, lib.dmpc_direction, lib.dmpc_trial):
+    lib.dmpc_check.argtypes = [ptr] * 11
+    for f in (lib.dmpc_cost, lib.dmpc_cost_grad, lib.dmpc_convex, lib.dmpc_direction, lib.dmpc_trial, lib.dmpc_check):
         f.restype = ctypes.c_int
     return lib
 
@@ -191,7 +209,7 @@ class CompiledCost:
         self.n, self.horizon = n, horizon
         lib = _load(str(build_library(n, horizon, dt, variant)))
         self._cost, self._cost_grad, self._convex = lib.dmpc_cost, lib.dmpc_cost_grad, lib.dmpc_convex
-        self._direction, self._trial = lib.dmpc_direction, lib.dmpc_trial
+        self._direction, self._trial, self._check = lib.dmpc_direction, lib.dmpc_trial, lib.dmpc_check
         self._z0 = np.zeros(3 * n)
         self._p = np.array(params, dtype=float)
         self._u = np.zeros((n, horizon, 2))
@@ -202,13 +220,18 @@ class CompiledCost:
         self._out = np.zeros(n + 1)
         self._lo, self._hi = np.full(2, -np.inf), np.full(2, np.inf)
         self._nu, self._slope, self._a = np.zeros((n, horizon, 2)), np.zeros(n), np.zeros(n)
-        names = ("_z0", "_p", "_u", "_J", "_g", "_gamma", "_w", "_out", "_lo", "_hi", "_nu", "_slope", "_a")
+        self._cand, self._heard = np.zeros((n, horizon, 2)), np.zeros(n)
+        self._recovered, self._blend = np.zeros((n, horizon, 2)), np.zeros((n, horizon, 2))
+        names = ("_z0", "_p", "_u", "_J", "_g", "_gamma", "_w", "_out", "_lo", "_hi", "_nu", "_slope", "_a",
+                 "_cand", "_heard", "_recovered", "_blend")
         a = {k: ctypes.c_void_p(getattr(self, k).ctypes.data) for k in names}  # bound once, passed per call
         self._args_cost = (a["_z0"], a["_u"], a["_p"], a["_J"])
         self._args_grad = (a["_z0"], a["_u"], a["_p"], a["_J"], a["_g"])
         self._args_convex = (a["_z0"], a["_u"], a["_gamma"], a["_w"], a["_p"], a["_out"])
         self._args_direction = (a["_z0"], a["_u"], a["_p"], a["_lo"], a["_hi"], a["_J"], a["_nu"], a["_slope"])
         self._args_trial = (a["_z0"], a["_u"], a["_nu"], a["_a"], a["_p"], a["_J"])
+        self._args_check = (a["_z0"], a["_u"], a["_cand"], a["_heard"], a["_w"], a["_p"], a["_lo"], a["_hi"],
+                            a["_recovered"], a["_out"], a["_blend"])
 
     @property
     def parameters(self) -> CostParameters:
@@ -267,3 +290,20 @@ class CompiledCost:
         if failed:
             raise CostError("evaluating an Armijo trial failed")
         return self._J.item()
+
+    def check(self, u: np.ndarray, cand: np.ndarray, heard: np.ndarray,
+              w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The convex-like check (eq. 17-18) from received candidates ũ (N, H, 2) in one call.
+
+        ``heard[j]`` is 1 for a robot whose candidate arrived, 0 for one that counts as
+        not moved. Returns γ (clipped to the bounds of :meth:`set_bounds`, recovered with
+        w_j = 1/N), the costs of :meth:`convex_costs` at that γ and w, and u + Σ_j w_j γ_j;
+        views of internal buffers, valid until the next call.
+        """
+        np.copyto(self._u, u)
+        np.copyto(self._cand, cand)
+        np.copyto(self._heard, heard)
+        np.copyto(self._w, w)
+        if self._check(*self._args_check):
+            raise CostError("evaluating the convex-like check failed")
+        return self._recovered, self._out, self._blend

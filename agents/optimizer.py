@@ -55,8 +55,8 @@ class DistributedOptimizer:
         self.view = np.zeros((self.n, self.horizon, 2))  # u^[p] of every robot, as seen here
         self.last_cost = np.nan  # scaled J̃ of the view after the latest update
         self._started = False
-        self._gamma = np.zeros_like(self.view)
         self._cand = np.zeros_like(self.view)
+        self._heard = np.zeros(self.n)
         self.cost.set_bounds(self.lower, self.upper)
         self._w0 = np.full(self.n, 1.0 / self.n)
         p = self.cost.parameters
@@ -135,29 +135,22 @@ class DistributedOptimizer:
         u_j stays. Received candidates are clipped to the bounds; each step is
         recovered from this agent's own view, γ_j = (u_j^[p+1] - u_j^[p]) / w_j.
         """
-        n, u, gamma, cand = self.n, self.view, self._gamma, self._cand
-        missing = []
+        n, u, cand, heard = self.n, self.view, self._cand, self._heard
         for j in range(n):
             c = candidates.get(j)
-            if c is None:
-                missing.append(j)
-            else:
+            heard[j] = c is not None
+            if c is not None:
                 cand[j] = c
-        np.maximum(cand, self.lower, out=cand)
-        np.minimum(cand, self.upper, out=cand)
-        np.subtract(cand, u, out=gamma)
-        gamma *= n
-        for j in missing:
-            gamma[j] = 0.0
-        w = self._w0
-        costs = self.cost.convex_costs(u, gamma, w)
-        j_single, j_new = costs[:n], costs[n]  # J̃(ũ_j): only robot j takes its full step
-        if j_new > float(w @ j_single):
-            w, j_new = self._eliminate(j_single, j_new)
-        u += w[:, None, None] * gamma
+        gamma, costs, blended = self.cost.check(u, cand, heard, self._w0)
+        j_single, j_new = costs[:n], costs.item(n)  # J̃(ũ_j): only robot j takes its full step
+        if j_new > float(self._w0 @ j_single):
+            w, j_new = self._eliminate(j_single, gamma)
+            u += w[:, None, None] * gamma
+        else:
+            np.copyto(u, blended)
         self.last_cost = j_new
 
-    def _eliminate(self, j_single: np.ndarray, j_new: float) -> tuple[np.ndarray, float]:
+    def _eliminate(self, j_single: np.ndarray, gamma: np.ndarray) -> tuple[np.ndarray, float]:
         """Remove the worst directions until J̃(u + Σ w_j γ_j) ≤ Σ w_j J̃(ũ_j) (eq. 19-20).
 
         With one direction k left, u + γ_k is ũ_k and its cost is J̃(ũ_k), already known.
@@ -171,7 +164,7 @@ class DistributedOptimizer:
             self.stats.eliminations += 1
             if left == 1:
                 return w, float(j_single[w.argmax()])
-            j_new = self.cost.value(self.view + w[:, None, None] * self._gamma)
+            j_new = self.cost.value(self.view + w[:, None, None] * gamma)
             if j_new <= float(w @ j_single):
                 break
         return w, j_new

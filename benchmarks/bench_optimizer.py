@@ -69,7 +69,7 @@ class LegacyOptimizer(DistributedOptimizer):
 
     def __post_init__(self):
         super().__post_init__()
-        self._trial = np.zeros_like(self.view)
+        self._trial, self._gamma = np.zeros_like(self.view), np.zeros_like(self.view)
 
     def propose(self):
         i, u = self.i, self.view
