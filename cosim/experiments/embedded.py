@@ -160,7 +160,10 @@ def shape(rows: list[dict], duration: float) -> list[tuple[str, str, bool]]:
                     lambda v: v >= 90.0),
                    ("p̄=10 RC (waiting): runtime ≤ 1.15 T", get(10, "RC (waiting)", "runtime_s"),
                     lambda v: v <= 1.15 * duration)]
-        out += [(backend, text, value is not None and test(value)) for text, value, test in checks]
+        # a run that failed holds no criterion (its runtime and counts stop where it gave up)
+        complete = {f"p̄={p} {kind}": by[p, kind]["complete"] for p, kind in by}
+        out += [(backend, text, value is not None and complete.get(text.split(":")[0], False) and test(value))
+                for text, value, test in checks]
     return out
 
 
@@ -183,6 +186,18 @@ def report(rows: list[dict], duration: float) -> str:
            "channel's capacity): docs/channel-model.md, section \"The paper's tables 3 and 4\". `channel busy` is "
            "the share of the channel the run's frames took while it was in use (1.00: saturated, queues grow).\n")
     return head + table + "\n### Expected shape (issue 9)\n\n" + lines + why
+
+
+def rows_of(path: Path) -> list[dict]:
+    """The rows of a table.csv, typed as :func:`row` makes them (to re-render table.md)."""
+    out = []
+    for r in csv.DictReader(path.open()):
+        out.append({**r, "p": int(r["p"]), "complete": r["complete"] == "True",
+                    **{k: float(r[k]) for k in ("received_pct", "runtime_s", "paper_received_pct",
+                                                "paper_runtime_s")},
+                    **{k: int(r[k]) for k in ("bytes_per_message", "deadline_misses", "resends")},
+                    **{k: float(r[k]) if r[k] else None for k in ("airtime_share", "final_cost")}})
+    return out
 
 
 def main(args: argparse.Namespace) -> int:
