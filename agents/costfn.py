@@ -14,7 +14,9 @@ import ctypes
 import hashlib
 import os
 import subprocess
+import sys
 import tempfile
+import time
 from functools import lru_cache
 from pathlib import Path
 
@@ -157,6 +159,10 @@ def build_library(n: int, horizon: int, dt: float, variant: str) -> Path:
     if target.exists():
         return target
     target.parent.mkdir(parents=True, exist_ok=True)
+    # long work says what it is doing: N = 16 takes minutes, and it happens once per (N, H, δt)
+    print(f"dmpc: compiling J and its gradient for N = {n}, H = {horizon} (once; cached in {target.parent})",
+          file=sys.stderr, flush=True)
+    t0 = time.perf_counter()
     functions = _functions(n, horizon, dt, variant)
     with tempfile.TemporaryDirectory(dir=target.parent) as tmp:
         src = Path(tmp) / "cost.c"
@@ -178,6 +184,7 @@ def build_library(n: int, horizon: int, dt: float, variant: str) -> Path:
         if done.returncode != 0:
             raise CostError(f"compiling the cost failed ({' '.join(cmd)}):\n{done.stderr[-2000:]}")
         os.replace(so, target)  # atomic: concurrent builders race harmlessly
+    print(f"dmpc: compiled the cost in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
     return target
 
 

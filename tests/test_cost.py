@@ -126,14 +126,17 @@ def test_gradient_matches_central_differences(seed, n):
 _COSTS = {n: make(n, seed=10 + n) for n in (2, 3)}
 
 
-def test_cache_reuses_the_compiled_library(tmp_path, monkeypatch):
+def test_cache_reuses_the_compiled_library(tmp_path, monkeypatch, capfd):
     from agents import costfn
 
     monkeypatch.setenv("DMPC_CACHE_DIR", str(tmp_path))
     first = costfn.build_library(2, 5, 0.5, "next_state")
+    said = capfd.readouterr().err  # a compile says what it does (it can take minutes), a cache hit is silent
+    assert "compiling J and its gradient for N = 2, H = 5" in said and "compiled the cost in" in said
     stamp = first.stat().st_mtime_ns
     assert costfn.build_library(2, 5, 0.5, "next_state") == first
-    assert first.stat().st_mtime_ns == stamp
+    assert first.stat().st_mtime_ns == stamp and capfd.readouterr().err == ""
+    assert not [p for p in first.parent.iterdir() if p.is_dir()]  # no temp directory left behind
     assert costfn.build_library(2, 5, 0.25, "next_state") != first  # δt is part of the key
 
 
