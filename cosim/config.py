@@ -37,7 +37,7 @@ from pydantic import BaseModel, ConfigDict, Discriminator, Field, Tag, Validatio
 from agents.settings import CodecSettings, ControllerSettings, FormationSettings, PolicySettings, Pose
 from cosim.plants.settings import DEFAULT_FMU, ExactPlantSettings, FmuPlantSettings, plant_kind
 from cosim.resources import is_name, shipped
-from cosim.sim_process import Pacing
+from cosim.sim_process import FaultSettings, Pacing
 from dmpc.errors import ConfigError
 from netem.settings import NetworkProfile
 
@@ -75,6 +75,7 @@ class Scenario(BaseModel):
     codec: CodecSettings = CodecSettings()
     policy: PolicySettings = PolicySettings()
     network: NetworkProfile = NetworkProfile()
+    faults: FaultSettings = FaultSettings()  # what a lost robot means (cosim.sim_process)
 
     @model_validator(mode="after")
     def _check(self) -> "Scenario":

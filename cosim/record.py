@@ -41,6 +41,7 @@ class RunRecord:
     rejected_inputs: dict[str, int] = field(default_factory=dict)  # the simulator's refused inputs by reason
     dds: Optional[dict[str, Any]] = None  # dds engine: how the processes ran
     recorder: Optional[dict[str, Any]] = None  # dds engine: the recorder's capture check
+    faults: Optional[dict[str, Any]] = None  # dds engine: lost robots, held inputs, processes that died
     files: dict[str, Path] = field(default_factory=dict)  # run-directory name -> file/dir to move in
     scratch: Optional[Path] = None  # where an engine kept its working files (removed once written)
 
@@ -72,6 +73,16 @@ class RunRecord:
                 rejected[reason] = rejected.get(reason, 0) + n
         return {"rejected": rejected, "conflicts": rejected.get("conflict", 0)}
 
+    def fault_problems(self) -> list[str]:
+        """A run with lost robots or held inputs is no clean run, even when every step ran."""
+        f = self.faults or {}
+        out = [f"robot {i} was lost" for i in f.get("lost_robots", [])]
+        held = f.get("held_inputs") or []
+        if sum(held):
+            out.append("inputs held (not received in time) at " + ", ".join(
+                f"{n} steps of robot {i}" for i, n in enumerate(held) if n))
+        return out
+
     def failure(self) -> Optional[str]:
         """Why the run is not complete (None if it is)."""
         k = self.nonfinite_step()
@@ -82,6 +93,7 @@ class RunRecord:
         if conflicts:
             problems.append(f"{conflicts} samples conflict with ones already received: someone else publishes "
                             "on the run's topics, so the result cannot be trusted")
+        problems += self.fault_problems()
         if problems:
             return "; ".join(problems)
         if self.steps_done != self.scenario.steps:

@@ -11,6 +11,15 @@ publishes the new poses")::
                    its previous one (zero-order hold, as a motor controller would), counted
     z(k+1) = plant.step(k, u(k))
 
+What a robot whose input stops coming means is the scenario's ``faults`` section
+(:class:`FaultSettings`, docs/configuration.md): ``on_lost_robot: stop`` fails the
+run (lockstep: after ``input_timeout_s``; realtime: once its input was held for
+``hold_s``), ``carry_on`` holds its last input for ``hold_s`` and then stops the
+robot (v = ω = 0), until it is heard again (a restarted agent rejoins). Lockstep
+holds by waiting: at most ``hold_s`` of wall clock per step for it, then the robot
+is lost and no step waits for it any more. Every held or stopped input is
+counted per robot, each loss and rejoin is an event in :attr:`SimResult.faults`.
+
 While it waits, the simulator re-sends the poses (with exponential back-off) if
 the emulated network may lose them. :meth:`Simulator.run` is a loop in the sense
 of :mod:`netem.io` (it yields ``Send("pose", ...)`` and ``Receive("input", ...)``),
@@ -21,11 +30,13 @@ result so far kept in :attr:`Simulator.result`.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Literal, Optional
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 
 from cosim.plants import Plant
 from dmpc.errors import RunError
@@ -40,6 +51,22 @@ Pacing = Literal["lockstep", "realtime", "realtime-wait"]
 
 class InputTimeout(RunError, TimeoutError):
     """Lockstep: not every robot's input of step k arrived within the bound."""
+
+
+class RobotLost(RunError):
+    """A robot's input stopped coming and ``faults.on_lost_robot`` is ``stop``."""
+
+
+class FaultSettings(BaseModel):
+    """``faults:`` what the simulator does when a robot's controller stops answering (a dead or frozen agent)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    on_lost_robot: Literal["stop", "carry_on"] = Field(
+        "stop", description="stop: the run fails (the lock-step simulation); carry_on: the formation goes on, "
+                            "the lost robot holds its last input for hold_s, then stops (v = ω = 0)")
+    hold_s: float = Field(2.0, gt=0.0, le=3600.0, description="how long a silent robot's last input is held, s "
+                                                              "(lockstep: wall clock waited per step; realtime: "
+                                                              "simulated time)")
 
 
 @dataclass
@@ -58,11 +85,14 @@ class SimResult:
     rejected_inputs: dict = field(default_factory=dict)  # reason -> count (unknown_robot, non_finite, ...)
     end_time: float = 0.0  # the driver's clock when the last step was done (the run's runtime on inproc)
     step_wall_s: list[float] = field(default_factory=list)
+    held_inputs: list[int] = field(default_factory=list)  # per robot: steps whose input was held or stopped
+    faults: list[dict] = field(default_factory=list)  # events: {"event": "lost"|"rejoined", "robot", "k", "t_s"}
 
     @classmethod
     def empty(cls, steps: int, n: int) -> "SimResult":
         nan = np.nan
-        return cls(np.full((steps + 1, n, 3), nan), np.full((steps, n, 2), nan), np.full((steps, n), nan))
+        return cls(np.full((steps + 1, n, 3), nan), np.full((steps, n, 2), nan), np.full((steps, n), nan),
+                   held_inputs=[0] * n)
 
     def as_report(self) -> dict:
         """JSON-ready: arrays up to the steps done (floats round-trip exactly through JSON)."""
@@ -75,6 +105,8 @@ class SimResult:
             "late_inputs": self.late_inputs,
             "pose_resends": self.pose_resends,
             "rejected_inputs": dict(self.rejected_inputs),
+            "held_inputs": list(self.held_inputs),
+            "faults": list(self.faults),
             "poses": self.poses[: kk + 1].tolist(),
             "inputs": self.inputs[:kk].tolist(),
             "costs": self.costs[:kk].tolist(),
@@ -87,10 +119,16 @@ class Simulator:
     def __init__(self, plant: Plant, now: Clock, *, n: int, steps: int, dt: float,
                  pacing: Pacing, input_timeout_s: float,
                  pose_resend_s: Optional[float] = None, on_step: Optional[Callable[[int], None]] = None,
-                 input_bounds: Optional[tuple[np.ndarray, np.ndarray]] = None):
+                 input_bounds: Optional[tuple[np.ndarray, np.ndarray]] = None,
+                 faults: Optional[FaultSettings] = None):
         """``input_bounds``: (lower, upper) of (v, ω); an input outside them, or not finite, or of an
-        unknown robot, is refused and counted (no controller of the run can have sent it)."""
+        unknown robot, is refused and counted (no controller of the run can have sent it).
+        ``faults``: what a robot whose input stops coming means (default: the run fails)."""
         self.plant, self.now = plant, now
+        self.faults = faults or FaultSettings()
+        self.carry_on = self.faults.on_lost_robot == "carry_on"
+        self._lost: set[int] = set()  # robots stopped for silence, not waited for until heard again
+        self._silent = [0] * n  # consecutive steps without the robot's input
         self.input_bounds = input_bounds
         self.n, self.steps, self.dt, self.pacing = n, steps, dt, pacing
         self.input_timeout_s, self.pose_resend_s = input_timeout_s, pose_resend_s
@@ -119,8 +157,9 @@ class Simulator:
                 for i in range(n):
                     m = got.get(i)
                     if m is None:
-                        res.input_misses += 1
+                        u[i] = self._miss(k, i, hold[i])
                         continue
+                    self._silent[i] = 0
                     u[i] = (m.v, m.omega)
                     res.costs[k, i] = m.cost
                 hold = u
@@ -135,6 +174,28 @@ class Simulator:
             yield from self._publish(self.steps, z)  # z(K), for the recorder and outside observers
         finally:
             res.wall_time_s = time.perf_counter() - t_wall
+
+    def _miss(self, k: int, i: int, last: np.ndarray) -> np.ndarray:
+        """Robot i's input of step k is missing: hold ``last`` for ``hold_s``, then the robot is lost."""
+        res = self.result
+        res.input_misses += 1
+        res.held_inputs[i] += 1
+        self._silent[i] += 1
+        realtime = self.pacing == "realtime"
+        limit = max(1, math.ceil(self.faults.hold_s / self.dt - 1e-9)) if realtime else 1
+        if i not in self._lost and self._silent[i] >= limit:
+            if not self.carry_on:
+                raise RobotLost(f"simulator: robot {i} lost at step {k}: no input for {self.faults.hold_s:g} s "
+                                "(faults.on_lost_robot: stop)")
+            self._lost.add(i)
+            res.faults.append({"event": "lost", "robot": i, "k": k, "t_s": k * self.dt})
+        return np.zeros(2) if i in self._lost else last
+
+    def _heard(self, k: int, i: int) -> None:
+        """An input of robot i arrived while step k was collected: a lost robot rejoins."""
+        if i in self._lost:
+            self._lost.discard(i)
+            self.result.faults.append({"event": "rejoined", "robot": i, "k": k, "t_s": k * self.dt})
 
     def _refuse(self, m: Input, k: int) -> Optional[str]:
         """Why an input cannot be one of the run's controllers' (None: it can)."""
@@ -164,13 +225,14 @@ class Simulator:
         n, res = self.n, self.result
         t = self.now()
         realtime = self.pacing == "realtime"
-        deadline = t0 + (k + 1) * self.dt if realtime else t + self.input_timeout_s
+        bound = self.faults.hold_s if self.carry_on else self.input_timeout_s
+        deadline = t0 + (k + 1) * self.dt if realtime else t + bound
         resend = self.pose_resend_s
         next_resend = t + resend if resend else float("inf")
         got: dict[int, Input] = {}
         while True:
             wait = max(0.0, min(deadline, next_resend) - t)
-            if len(got) == n:
+            if all(i in got or i in self._lost for i in range(n)):
                 if not realtime:
                     return got
                 next_resend, wait = float("inf"), max(0.0, deadline - t)  # hold the tick
@@ -178,7 +240,9 @@ class Simulator:
                 reason = self._refuse(m, k)
                 if reason is not None:
                     res.rejected_inputs[reason] = res.rejected_inputs.get(reason, 0) + 1
-                elif m.k == k:
+                    continue
+                self._heard(k, m.robot)
+                if m.k == k:
                     first = got.setdefault(m.robot, m)
                     if (first.v, first.omega) != (m.v, m.omega):
                         res.rejected_inputs["conflict"] = res.rejected_inputs.get("conflict", 0) + 1
@@ -186,7 +250,7 @@ class Simulator:
                     res.late_inputs += 1
             t = self.now()
             if t >= deadline:
-                if realtime:
+                if realtime or self.carry_on:  # the missing ones are held (and lost, see _miss)
                     return got
                 if len(got) < n:
                     missing = [i for i in range(n) if i not in got]

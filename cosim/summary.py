@@ -3,7 +3,7 @@
 :func:`summarise` turns a :class:`cosim.record.RunRecord` (whichever engine
 made it) into a :class:`RunSummary`; nothing else assembles summary entries.
 Engine-specific parts are sections that are ``None`` where they do not apply:
-``emulated_runtime_s`` (inproc), ``dds`` and ``recorder`` (the dds engine).
+``emulated_runtime_s`` (inproc), ``dds``, ``recorder`` and ``faults`` (the dds engine).
 """
 
 from __future__ import annotations
@@ -50,6 +50,7 @@ class RunSummary(TypedDict):
     integrity: dict[str, Any]  # samples refused at the boundaries by reason, and conflicting copies
     dds: Optional[dict[str, Any]]  # dds engine: domain, run id, pacing, start-up time, exit codes, simulator counts
     recorder: Optional[dict[str, Any]]  # dds engine: what the recorder captured against what was published
+    faults: Optional[dict[str, Any]]  # dds engine: lost and rejoined robots, held inputs, processes that died
 
 
 def summarise(rec: "RunRecord") -> RunSummary:
@@ -86,6 +87,7 @@ def summarise(rec: "RunRecord") -> RunSummary:
         integrity=rec.integrity(),
         dds=rec.dds,
         recorder=rec.recorder,
+        faults=rec.faults,
     )
 
 

@@ -33,17 +33,29 @@ command instead (the agent's linger after its last step).
 
 from __future__ import annotations
 
+import functools
 import json
 import os
 import socket
 import time
 from typing import Any, Callable, Iterable, Optional
 
-from cyclonedds.core import DDSException, InstanceState, Policy, Qos, ReadCondition, SampleState, ViewState, WaitSet
+from cyclonedds.core import (
+    DDSException,
+    Entity,
+    InstanceState,
+    Policy,
+    Qos,
+    ReadCondition,
+    SampleState,
+    ViewState,
+    WaitSet,
+)
 from cyclonedds.domain import Domain, DomainParticipant
 from cyclonedds.pub import DataWriter, Publisher
 from cyclonedds.sub import DataReader, Subscriber
 from cyclonedds.topic import Topic
+from cyclonedds.util import duration
 
 from dmpc.errors import RunError
 from netem.dds_types import DATA_QOS, DATA_READER_QOS, LATCHED_QOS, RECORDER_QOS, TOPICS, from_idl, to_idl
@@ -54,13 +66,71 @@ from netem.messages import Command, CommandKind, Ready, ReadyState, Report
 from netem.topology import AGENT, LAUNCHER, RECORDER, SIM, Roster, node_name
 from netem.wire import decode, encode, payload_size
 
-try:  # raw samples: (bytes, info) in, bytes out -- the payload size for free, our fast CDR path
-    from cyclonedds._clayer import ddspy_take as _ddspy_take
-    from cyclonedds._clayer import ddspy_write as _ddspy_write
-except ImportError:  # pragma: no cover - other cyclonedds builds
-    _ddspy_take = _ddspy_write = None
+
+class DdsError(RunError):
+    """Setting up or using DDS failed; the message names the process and the cause."""
+
+
+def _probe_private_api() -> tuple[Callable, Callable]:
+    """The private cyclonedds API the fast path needs, checked once at import (this module is the only
+    user): ``_clayer.ddspy_take``/``ddspy_write`` (raw CDR in and out, :mod:`netem.wire`) and an
+    entity's ``_ref`` (its C handle). ``DataWriter._use_version_2`` is optional (absent: XCDR1)."""
+    import cyclonedds
+
+    version = getattr(cyclonedds, "__version__", "unknown")
+    try:
+        from cyclonedds._clayer import ddspy_take, ddspy_write
+    except ImportError as err:
+        raise DdsError(f"cyclonedds {version}: its private C layer lacks what dmpc needs ({err}); "
+                       "install a cyclonedds in the tested range (pyproject.toml)") from None
+    if "_ref" not in Entity.__init__.__code__.co_names:
+        raise DdsError(f"cyclonedds {version}: entities no longer keep their handle in ._ref; "
+                       "install a cyclonedds in the tested range (pyproject.toml)")
+    return ddspy_take, ddspy_write
+
+
+_ddspy_take, _ddspy_write = _probe_private_api()
+
+
+def _guarded(what: str):
+    """Method decorator: a cyclonedds error becomes a :class:`DdsError` naming the node and ``what``."""
+    def wrap(fn):
+        @functools.wraps(fn)
+        def call(self, *args, **kwargs):
+            try:
+                return fn(self, *args, **kwargs)
+            except DDSException as err:
+                raise DdsError(f"{getattr(self, 'name', 'dds')}: {what}: {err}") from None
+        return call
+    return wrap
+
+
+def _v2(writer: DataWriter) -> bool:
+    """Whether ``writer`` writes XCDR2 (then the generic serializer is used, not :mod:`netem.wire`)."""
+    return bool(getattr(writer, "_use_version_2", False))
+
+
+def _wait_for_acks(writer: DataWriter, timeout_s: float) -> bool:
+    """Whether every reliable reader acknowledged what ``writer`` wrote within ``timeout_s``."""
+    try:
+        return bool(writer.wait_for_acks(int(max(0.0, timeout_s) * 1e9)))
+    except AttributeError:  # cyclonedds 11.0.1: its timeout branch reads a missing Exception.DDS_RETCODE_TIMEOUT
+        return False
+    except DDSException:  # the writer or its readers are gone
+        return False
+
 
 _ANY = SampleState.Any | ViewState.Any | InstanceState.Any
+#: a watched peer counts as lost this long after its last sign of life. Cyclone's own threads assert the
+#: liveliness of its heartbeat writer, so a busy peer stays alive and a killed one (or one whose host went
+#: away) is lost; measured on loopback: noticed 0.8 s after a SIGKILL with a 1 s lease
+ALIVE_LEASE_S = 2.0
+#: how often a node looks at the liveliness of the peers it watches, s
+ALIVE_CHECK_S = 0.1
+#: bound on a node's last flush once a peer is lost (its readers still look matched until their lease ends)
+LOST_FLUSH_S = 1.0
+_ALIVE_QOS = Qos(Policy.Reliability.Reliable(duration(seconds=1)),
+                 Policy.Liveliness.Automatic(duration(seconds=ALIVE_LEASE_S)))
 #: a timed wait shorter than this spins instead of blocking: the kernel timer overshoots a
 #: blocking wait by ~0.2-0.3 ms here, which a precise emulated delay cannot afford
 SPIN_S = 0.0005
@@ -71,12 +141,12 @@ def clock() -> float:
     return time.monotonic()
 
 
-class DdsError(RunError):
-    """Setting up or using DDS failed; the message names the process and the cause."""
-
-
 class HandshakeTimeout(DdsError, TimeoutError):
     """A process did not see the peers it needs within the start-up bound."""
+
+
+class PeerLost(RunError):
+    """A peer this process depends on (the simulator) shows no sign of life any more."""
 
 
 class RunStopped(RunError):
@@ -124,6 +194,11 @@ def tx_partition(run_id: str) -> str:
     return run_partition(run_id) + ".tx"
 
 
+def alive_partition(run_id: str, node: str) -> str:
+    """Where node ``node`` keeps its heartbeat writer (a watcher's reader there sees only that node)."""
+    return f"{run_partition(run_id)}.alive.{node}"
+
+
 def rx_partition(run_id: str, node: str) -> str:
     """Where node ``node`` reads its data when the network is emulated (the relay writes it)."""
     return f"{run_partition(run_id)}.rx.{node}"
@@ -132,23 +207,20 @@ def rx_partition(run_id: str, node: str) -> str:
 def take_raw(reader: DataReader, kind: type, n: int = 256) -> list[tuple[Any, Any, int]]:
     """Valid data samples as (plain message of ``kind``, sample info, serialized size);
     instance-state notices skipped."""
-    if _ddspy_take is None:  # pragma: no cover
-        return [(m, s.sample_info, payload_size(m)) for s in reader.take(n) if s.sample_info.valid_data
-                for m in (from_idl(s),)]
-    ret = _ddspy_take(reader._ref, _ANY, n)
-    if isinstance(ret, int):
-        raise DDSException(ret, f"taking samples of {reader.topic.name}")
-    return [(decode(kind, data), info, len(data)) for data, info in ret if info.valid_data]
+    return [(decode(kind, data), info, len(data)) for data, info in _take(reader, n) if info.valid_data]
 
 
 def take_bytes(reader: DataReader, n: int = 256) -> list[tuple[bytes, Any]]:
     """Valid data samples as (serialized bytes, sample info): what the relay passes on unchanged."""
-    if _ddspy_take is None:  # pragma: no cover
-        return [(s.serialize(), s.sample_info) for s in reader.take(n) if s.sample_info.valid_data]
+    return [(data, info) for data, info in _take(reader, n) if info.valid_data]
+
+
+def _take(reader: DataReader, n: int) -> list:
+    """Up to ``n`` samples as (serialized bytes, sample info), through the C layer."""
     ret = _ddspy_take(reader._ref, _ANY, n)
     if isinstance(ret, int):
-        raise DDSException(ret, f"taking samples of {reader.topic.name}")
-    return [(data, info) for data, info in ret if info.valid_data]
+        raise DdsError(f"taking samples of {reader.topic.name}: {DDSException(ret)}")
+    return ret
 
 
 def _report_of(rp: Report) -> dict:
@@ -162,7 +234,10 @@ def _report_of(rp: Report) -> dict:
 
 def take_control(reader: DataReader, n: int = 64) -> list[Any]:
     """Valid control samples (ready, command, report) as plain messages."""
-    return [from_idl(s) for s in reader.take(n) if s.sample_info.valid_data]
+    try:
+        return [from_idl(s) for s in reader.take(n) if s.sample_info.valid_data]
+    except DDSException as err:
+        raise DdsError(f"taking samples of {reader.topic.name}: {err}") from None
 
 
 # -- one process's participant --------------------------------------------------------------------
@@ -191,12 +266,11 @@ class Node:
                 _release_domain(self.domain_id)
             raise DdsError(f"{self.name}: cannot create a DDS participant in domain {domain_id} "
                            f"on interface {network.interface!r}: {err}") from None
-        part = Qos(Policy.Partition([run_partition(run_id)]))
-        self.pub = Publisher(self.dp, part)
-        self.sub = Subscriber(self.dp, part)
-        self._pubs: dict[str, Publisher] = {run_partition(run_id): self.pub}
-        self._subs: dict[str, Subscriber] = {run_partition(run_id): self.sub}
-        self.ws = WaitSet(self.dp)
+        self._pubs: dict[str, Publisher] = {}
+        self._subs: dict[str, Subscriber] = {}
+        self.pub = self._publisher(run_partition(run_id))
+        self.sub = self._subscriber(run_partition(run_id))
+        self.ws = self._waitset()
         self._topics: dict[str, Topic] = {}
         self._writers: dict[str, DataWriter] = {}
         self._conds: list[ReadCondition] = []
@@ -210,6 +284,9 @@ class Node:
         self.peer_states: dict[tuple[str, int], Ready] = {}
         self.peer_seen_at: dict[tuple[str, int], float] = {}
         self.reports: dict[tuple[str, int], dict] = {}
+        self._watched: dict[tuple[str, int], list] = {}  # peer -> [liveliness reader, seen alive]
+        self._next_alive_check = 0.0
+        self.lost: Optional[str] = None  # why a watched peer counts as lost
         self._control_r = self.reader("control", LATCHED_QOS)
         self._ready_r = self.reader("ready", LATCHED_QOS)
         self._report_r: Optional[DataReader] = None
@@ -217,6 +294,11 @@ class Node:
         self.writer("report", LATCHED_QOS)
 
     # -- entities ---------------------------------------------------------------------------------
+    @_guarded("creating a wait set")
+    def _waitset(self) -> WaitSet:
+        return WaitSet(self.dp)
+
+    @_guarded("creating a topic")
     def topic(self, name: str) -> Topic:
         t = self._topics.get(name)
         if t is None:
@@ -224,18 +306,21 @@ class Node:
             t = self._topics[name] = Topic(self.dp, tname, dtype)
         return t
 
+    @_guarded("creating a publisher")
     def _publisher(self, partition: str) -> Publisher:
         pub = self._pubs.get(partition)
         if pub is None:
             pub = self._pubs[partition] = Publisher(self.dp, Qos(Policy.Partition([partition])))
         return pub
 
+    @_guarded("creating a subscriber")
     def _subscriber(self, partition: str) -> Subscriber:
         sub = self._subs.get(partition)
         if sub is None:
             sub = self._subs[partition] = Subscriber(self.dp, Qos(Policy.Partition([partition])))
         return sub
 
+    @_guarded("creating a writer")
     def writer(self, name: str, qos: Qos, partition: Optional[str] = None, key: Optional[str] = None) -> DataWriter:
         """The writer of topic ``name`` (in ``partition``, default the run's), one per ``key``."""
         key = key or name
@@ -246,6 +331,7 @@ class Node:
             self.seq[key] = 0
         return w
 
+    @_guarded("creating a reader")
     def reader(self, name: str, qos: Qos, partition: Optional[str] = None) -> DataReader:
         """A reader of topic ``name`` in ``partition`` (default the run's), woken in this node's wait set."""
         sub = self.sub if partition is None else self._subscriber(partition)
@@ -263,6 +349,33 @@ class Node:
         """A reader of a data topic: this node's rx partition when relayed."""
         return self.reader(topic, qos, rx_partition(self.run_id, self.name) if self.relayed else None)
 
+    def heartbeat(self) -> None:
+        """Let watchers see this node alive (:meth:`watch`): a writer whose liveliness DDS asserts."""
+        self.writer("ready", _ALIVE_QOS, alive_partition(self.run_id, self.name), key="alive")
+
+    @_guarded("watching a peer")
+    def watch(self, role: str, ident: int) -> None:
+        """Notice when peer (role, ident) dies (its :meth:`heartbeat` lapses): :attr:`lost` says so and
+        :meth:`check` raises :class:`PeerLost`. A peer not seen alive yet is not lost."""
+        sub = self._subscriber(alive_partition(self.run_id, node_name(role, ident)))
+        self._watched[(role, ident)] = [DataReader(sub, self.topic("ready"), _ALIVE_QOS), False]
+
+    def _check_alive(self) -> None:
+        now = clock()
+        if self.lost is not None or not self._watched or now < self._next_alive_check:
+            return
+        self._next_alive_check = now + ALIVE_CHECK_S
+        for (role, ident), entry in self._watched.items():
+            try:
+                alive = entry[0].get_liveliness_changed_status().alive_count > 0
+            except DDSException as err:
+                raise DdsError(f"{self.name}: watching {node_name(role, ident)}: {err}") from None
+            if alive:
+                entry[1] = True
+            elif entry[1]:
+                self.lost = (f"{node_name(role, ident)} lost: no sign of life for {ALIVE_LEASE_S:g} s "
+                             "(killed, or its host is unreachable)")
+
     def collect_reports(self) -> None:
         """Also keep every process's final report (launcher, recorder)."""
         if self._report_r is None:
@@ -278,23 +391,23 @@ class Node:
         msg.seq = self.seq[topic] & 0xFFFFFFFF
         self.seq[topic] += 1
         w = self._writers[topic]
-        data = encode(msg) if _ddspy_write is not None and not w._use_version_2 else None
-        if data is None:
+        if _v2(w):
             w.write(to_idl(msg))
             return payload_size(msg)
+        data = encode(msg)
         ret = _ddspy_write(w._ref, data)  # what DataWriter.write does after serializing
         if ret < 0:
-            raise DDSException(ret, f"{self.name}: writing a {topic} sample")
+            raise DdsError(f"{self.name}: writing a {topic} sample: {DDSException(ret)}")
         return len(data)
 
     def write_bytes(self, writer: DataWriter, data: bytes, topic: str) -> None:
         """Write a sample given as its serialized bytes (the relay's pass-through)."""
-        if _ddspy_write is None or writer._use_version_2:  # pragma: no cover - other cyclonedds builds
+        if _v2(writer):  # pragma: no cover - an XCDR2 writer: the generic path
             writer.write(TOPICS[topic][1].deserialize(data))
             return
         ret = _ddspy_write(writer._ref, data)
         if ret < 0:
-            raise DDSException(ret, f"{self.name}: relaying a {topic} sample")
+            raise DdsError(f"{self.name}: relaying a {topic} sample: {DDSException(ret)}")
 
     def to_local(self, source_ns: int) -> float:
         return (source_ns + self._mono_minus_wall_ns) * 1e-9
@@ -307,6 +420,7 @@ class Node:
         """Take everything that arrived on every reader of this node."""
         for fn in self._pumps:
             fn()
+        self._check_alive()
         for cmd in take_control(self._control_r):
             if self.run_id and cmd.run != self.run_id:
                 continue
@@ -324,7 +438,10 @@ class Node:
                     self.reports[(rp.role, rp.id)] = _report_of(rp)
 
     def check(self) -> None:
-        """Raise :class:`RunStopped` if the run was stopped or a peer failed."""
+        """Raise :class:`PeerLost` if a watched peer died, :class:`RunStopped` if the run was stopped
+        or a peer failed."""
+        if self.lost is not None:
+            raise PeerLost(f"{self.name}: {self.lost}")
         if not self.raise_on_stop:
             return
         if self.stop is not None:
@@ -333,6 +450,7 @@ class Node:
             if rd.state == ReadyState.FAILED and (role, ident) != (self.role, self.ident):
                 raise RunStopped(f"{node_name(role, ident)} failed: {rd.detail}", node_name(role, ident))
 
+    @_guarded("waiting for data")
     def wait(self, timeout_s: float) -> None:
         """Block until data arrives on any reader or ``timeout_s`` passes."""
         if timeout_s > 0.0:
@@ -374,6 +492,7 @@ class Node:
                 self.wait(left - SPIN_S)
 
     # -- handshake --------------------------------------------------------------------------------
+    @_guarded("matching peers")
     def wait_matched(self, timeout_s: float) -> float:
         """Wait until every endpoint matched its expected peers; returns the seconds it took."""
         t0 = clock()
@@ -394,6 +513,7 @@ class Node:
             self._check_startup()
             self.wait(0.005)
 
+    @_guarded("announcing its state")
     def announce(self, state: ReadyState, detail: str = "") -> None:
         self._writers["ready"].write(to_idl(Ready(
             role=self.role, id=self.ident, run=self.run_id, state=int(state), pid=os.getpid(),
@@ -425,10 +545,12 @@ class Node:
             self.wait(min(0.05, timeout_s))
 
     # -- control ----------------------------------------------------------------------------------
+    @_guarded("sending a command")
     def command(self, kind: CommandKind, k: int = -1, reason: str = "") -> None:
         self.writer("control", LATCHED_QOS).write(to_idl(
             Command(source=self.name, run=self.run_id, kind=int(kind), k=int(k), reason=reason[:2000])))
 
+    @_guarded("sending its report")
     def report(self, data: dict) -> None:
         """Publish this process's final statistics (JSON) for the launcher / recorder."""
         self._writers["report"].write(to_idl(Report(role=self.role, id=self.ident, run=self.run_id,
@@ -439,24 +561,24 @@ class Node:
         end = clock() + timeout_s
         while self.stop is None and clock() < end:
             self.pump()
+            if self.lost is not None:
+                raise PeerLost(f"{self.name}: {self.lost}")
             if self.stop is None:
                 self.wait(min(0.05, end - clock()))
         return self.stop
 
     def sign_off(self, error: Optional[str], timeout_s: float = 5.0) -> bool:
-        """Announce DONE (or FAILED with ``error``), then :meth:`flush`: the last words of a process."""
+        """Announce DONE (or FAILED with ``error``), then :meth:`flush`: the last words of a process
+        (bounded by :data:`LOST_FLUSH_S` once a peer is lost: its readers will never acknowledge)."""
         self.announce(ReadyState.FAILED if error else ReadyState.DONE, error or "")
-        return self.flush(timeout_s)
+        return self.flush(min(timeout_s, LOST_FLUSH_S) if self.lost else timeout_s)
 
     def flush(self, timeout_s: float = 5.0) -> bool:
         """Wait (bounded) until every reliable reader acknowledged what this node wrote."""
         ok = True
         end = clock() + timeout_s
         for w in self._writers.values():
-            try:
-                ok = w.wait_for_acks(int(max(0.0, end - clock()) * 1e9)) and ok
-            except DDSException:
-                ok = False
+            ok = _wait_for_acks(w, end - clock()) and ok
         return ok
 
     def close(self) -> None:
@@ -568,6 +690,7 @@ class AgentTransport(DataNode):
         self.expect("input writer -> " + ("relay and recorders" if relayed else "simulator and recorders"),
                     iw, 1 + r)
         self.expect("control reader <- simulator", self._control_r, 1)
+        self.watch(SIM, 0)
 
 
 class SimTransport(DataNode):
@@ -586,6 +709,7 @@ class SimTransport(DataNode):
                     1 if relayed else n)
         self.expect("control writer -> agents and recorders" + (" and relay" if relayed else ""), cw,
                     n + r + (1 if relayed else 0))
+        self.heartbeat()
 
 
 class RecorderTap(Node):
@@ -607,6 +731,7 @@ class RecorderTap(Node):
             self.expect(f"{topic} reader <- writers", rd, count)
             self.add_pump(lambda rd=rd, topic=topic: self._take(topic, rd))
         self.expect("control reader <- simulator", self._control_r, 1)
+        self.watch(SIM, 0)
 
     def _take(self, topic: str, reader: DataReader) -> None:
         while True:

@@ -15,7 +15,15 @@
    it publishes STOP (everyone reports and exits), waits ``grace_s``, then
    SIGTERM, then SIGKILL — no orphans, every wait bounded;
 5. assembles one :class:`cosim.record.RunRecord` from the processes' final reports
-   (received over DDS), with the recorder's sample files and the logs.
+   (received over DDS), with the recorder's sample files and the logs; without the
+   simulator's report (it was killed) the trajectory comes from the recorder's samples.
+
+Faults (docs/architecture.md, faults). Under ``faults.on_lost_robot: carry_on`` an
+agent that dies does not stop the run (the simulator holds, then stops its robot);
+nor does the recorder ever (an observer). Every such exit is an event of the run's
+``faults`` section. Tests inject faults through ``monitor``: a callback the
+supervisor calls about every 50 ms with the :class:`LaunchedRun` (progress, the
+children's pids, :meth:`LaunchedRun.signal` and :meth:`LaunchedRun.restart`).
 """
 
 from __future__ import annotations
@@ -34,7 +42,7 @@ from pathlib import Path
 from typing import Callable, Optional
 
 from cosim.config import Scenario, dump_scenario
-from cosim.engines.roles import READY_TIMEOUT_S, relayed
+from cosim.engines.roles import READY_TIMEOUT_S, faults_section, recover_trajectory, relayed
 from cosim.record import RunRecord
 from cosim.recorder import assemble_record, merge_parts
 from netem.dds import LauncherNode, clock
@@ -82,6 +90,45 @@ class _Child:
         self._fh.close()
 
 
+class LaunchedRun:
+    """What a ``monitor`` of :func:`run_dds` sees of a running run, and the faults it may inject."""
+
+    def __init__(self, node: LauncherNode, children: list[_Child], env: dict, logs: Path, t_launch: float):
+        self.node, self.children, self._env, self._logs, self.t_launch = node, children, env, logs, t_launch
+        self.argv: dict[str, list[str]] = {ch.name: ch.proc.args for ch in children}
+
+    @property
+    def k(self) -> int:
+        """Steps the simulator announced done (PROGRESS)."""
+        return self.node.progress_k
+
+    @property
+    def domain_id(self) -> int:
+        return self.node.domain_id
+
+    @property
+    def run_id(self) -> str:
+        return self.node.run_id
+
+    def pids(self) -> dict[str, int]:
+        """Child name -> pid of every child still running."""
+        return {ch.name: ch.proc.pid for ch in self.children if ch.poll() is None}
+
+    def signal(self, name: str, sig: int) -> None:
+        """Send ``sig`` to child ``name`` (e.g. SIGKILL, SIGSTOP, SIGCONT)."""
+        next(ch for ch in self.children if ch.name == name).signal(sig)
+
+    def restart(self, name: str) -> str:
+        """Start child ``name`` again with the same command (run id, domain); returns the new child's name."""
+        again = sum(ch.name.split("#")[0] == name for ch in self.children) + 1
+        new = f"{name}#{again}"
+        self.children.append(_Child(new, self.argv[name], self._logs / f"{new}.log", self._env))
+        return new
+
+
+Monitor = Callable[[LaunchedRun], None]
+
+
 def _prebuild_cost(s: Scenario) -> None:
     from agents.costfn import build_library
 
@@ -91,8 +138,10 @@ def _prebuild_cost(s: Scenario) -> None:
 
 def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Optional[int] = None,
             ready_timeout_s: float = READY_TIMEOUT_S, timeout_s: Optional[float] = None,
-            grace_s: float = 5.0, python: str = sys.executable, work_dir: Optional[Path] = None) -> RunRecord:
+            grace_s: float = 5.0, python: str = sys.executable, work_dir: Optional[Path] = None,
+            monitor: Optional[Monitor] = None) -> RunRecord:
     """Run scenario ``s`` as separate processes over DDS on loopback; a failure sets ``record.error``.
+    ``monitor``: called about every 50 ms while the run goes (tests inject faults with it).
 
     The processes' logs and the recorder's files go to a fresh directory below ``work_dir`` (default the
     temp directory; :func:`cosim.runner.run_scenario` puts it beside the run directory, so that even a
@@ -112,6 +161,7 @@ def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Opti
     _prebuild_cost(s)
     run_id = secrets.token_hex(6)
     children: list[_Child] = []
+    events: list[dict] = []  # fault events the launcher saw: children that exited early
     failure: Optional[str] = None
     t0 = clock()
     with DomainLease(domain_id) as lease:
@@ -132,7 +182,8 @@ def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Opti
                 children.append(_Child(f"agent{i}", cli + ["agent", str(cfg), "--robot", str(i)] + common,
                                        work / "logs" / f"agent{i}.log", env))
             children.append(_Child("sim", cli + ["sim", str(cfg)] + common, work / "logs" / "sim.log", env))
-            failure = _supervise(node, children, s, progress, t_launch, timeout_s, grace_s)
+            run = LaunchedRun(node, children, env, work / "logs", t_launch)
+            failure = _supervise(run, s, progress, timeout_s, grace_s, monitor, events)
         except KeyboardInterrupt:
             failure = "interrupted"
             node.command(CommandKind.STOP, -1, "interrupted (Ctrl-C at the launcher)")
@@ -156,6 +207,10 @@ def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Opti
         merge_parts(work / "samples")
         rec.recorder = {"complete_capture": False, "error": "no report from the recorder (it did not finish)"}
     sim = reports.get((SIM, 0), {})
+    rec.files = {p.name: p for p in sorted((work / "samples").glob("samples_*.parquet"))}
+    if (SIM, 0) not in reports:  # the simulator was killed: its trajectory is in the recorder's samples
+        recover_trajectory(rec, rec.files)
+    rec.faults = faults_section(s, reports, events, rec.recorder)
     rec.dds = {
         "domain_id": lease.domain_id,
         "run_id": run_id,
@@ -169,7 +224,6 @@ def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Opti
         "pose_resends": sim.get("pose_resends"),
         "relayed": relayed(s),
     }
-    rec.files = {p.name: p for p in sorted((work / "samples").glob("samples_*.parquet"))}
     rec.files["logs"] = work / "logs"
     rec.scratch = work
     if previous is not None:
@@ -191,34 +245,54 @@ def _main_thread() -> bool:
 OBSERVERS = ("recorder",)
 
 
-def _supervise(node: LauncherNode, children: list[_Child], s: Scenario, progress: Optional[Progress],
-               t_launch: float, timeout_s: float, grace_s: float) -> Optional[str]:
+def _expendable(s: Scenario) -> set[str]:
+    """Children (and their nodes) whose end does not stop the run: observers, and the agents when a lost
+    robot carries on (``faults.on_lost_robot``)."""
+    names = set(OBSERVERS) | {node_name(RECORDER, 0)}
+    if s.faults.on_lost_robot == "carry_on":
+        names |= {node_name(AGENT, i) for i in range(s.n)}
+    return names
+
+
+def _supervise(run: LaunchedRun, s: Scenario, progress: Optional[Progress], timeout_s: float, grace_s: float,
+               monitor: Optional[Monitor], events: list[dict]) -> Optional[str]:
     """Watch the children until all exited; returns the failure (None if the run went through).
 
-    A control process that exits with an error, or announces FAILED, stops the run; an observer (the
-    recorder) that dies does not: the formation goes on, and its capture is reported incomplete."""
+    A control process that exits with an error, or announces FAILED, stops the run; an expendable one
+    (:func:`_expendable`) does not: its exit is a fault event in ``events``."""
+    node, children = run.node, run.children
+    expendable = _expendable(s)
     failure: Optional[str] = None
     stop_deadline: Optional[float] = None
     shown = -1
+    ended: set[str] = set()
     while True:
         node.sleep(0.05)
         if progress is not None and node.progress_k > shown:
             shown = node.progress_k
             progress(shown)
+        if monitor is not None and failure is None:
+            monitor(run)
         codes = {ch.name: ch.poll() for ch in children}
         if all(c is not None for c in codes.values()):
             return failure
         now = clock()
+        for name in [n for n, c in codes.items() if c not in (None, 0) and n not in ended]:
+            ended.add(name)
+            if failure is None and stop_deadline is None:
+                events.append({"event": "exited", "process": name, "code": codes[name], "k": node.progress_k,
+                               "wall_s": now - run.t_launch})
         if failure is None:
-            bad = [ch for ch in children if codes[ch.name] not in (None, 0) and ch.name not in OBSERVERS]
+            bad = [ch for ch in children if codes[ch.name] not in (None, 0)
+                   and ch.name.split("#")[0] not in expendable]
             failed_peers = [f"{node_name(r, i)}: {rd.detail}" for (r, i), rd in node.peer_states.items()
-                            if rd.state == ReadyState.FAILED and node_name(r, i) not in (o + "0" for o in OBSERVERS)]
+                            if rd.state == ReadyState.FAILED and node_name(r, i) not in expendable]
             if bad:
                 ch = bad[0]
                 failure = f"{ch.name} exited with code {codes[ch.name]}: {ch.tail()}"
             elif failed_peers:
                 failure = f"failed: {failed_peers[0]}"
-            elif now - t_launch > timeout_s:
+            elif now - run.t_launch > timeout_s:
                 failure = f"the run did not end within {timeout_s:g} s"
             if failure is not None:
                 node.command(CommandKind.STOP, -1, failure)

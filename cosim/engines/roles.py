@@ -34,6 +34,8 @@ READY_TIMEOUT_S = 20.0
 PROGRESS_EVERY_S = 0.25
 #: after STOP, bound on waiting for the simulator's and agents' final reports, s
 REPORT_TIMEOUT_S = 15.0
+#: ... once the simulator is lost: the agents notice it as fast and report at once, s
+LOST_REPORT_S = 1.5
 
 
 @dataclass(frozen=True)
@@ -79,6 +81,14 @@ def _failure(err: BaseException) -> tuple[str, int]:
     if not isinstance(err, DmpcError):  # a bug: keep its traceback in the process log
         log.error("unexpected failure", exc_info=err)
     return f"{type(err).__name__}: {err}", 1
+
+
+def _stopped(err) -> tuple[Optional[str], Optional[str], int]:
+    """(stopped, error, exit code) of a process the run stopped: a STOP that ends a finished run is no
+    failure; one sent because something failed (or Ctrl-C) is, with its reason."""
+    if err.reason == "done":
+        return str(err), None, 0
+    return str(err), f"{type(err).__name__}: {err}", 1
 
 
 def relayed(s) -> bool:
@@ -151,11 +161,11 @@ def run_agent_process(s, robot: int, opts: ProcessOptions, network) -> int:
     t_start = time.perf_counter()
     tr = AgentTransport(robot, Roster(s.n, opts.recorders), domain_id=opts.domain_id, run_id=opts.run_id,
                         network=network, relayed=relayed(s))
-    loop = make_agent_loop(s, robot, tr.now, start_bound_s=opts.ready_timeout_s)  # compiles/loads the cost
-    error = stopped = None
+    error = stopped = loop = None
     code = 0
     ready_s = None
     try:
+        loop = make_agent_loop(s, robot, tr.now, start_bound_s=opts.ready_timeout_s)  # compiles/loads the cost
         ready_s = tr.wait_matched(opts.ready_timeout_s)
         tr.announce(ReadyState.READY)
         drive(loop.run(), tr)
@@ -163,18 +173,19 @@ def run_agent_process(s, robot: int, opts: ProcessOptions, network) -> int:
         if stopped is None:
             log.warning("agent %d: no STOP within %g s after the last step", robot, loop.linger_s)
     except RunStopped as err:
-        stopped = str(err)
+        stopped, error, code = _stopped(err)
     except BaseException as err:  # noqa: BLE001 - every failure signs off with its reason
         error, code = _failure(err)
     finally:
-        report = agent_report(loop.agent, loop.policy, loop.stats)
+        report = agent_report(loop.agent, loop.policy, loop.stats) if loop is not None else {"robot": robot}
         report.update({
             "error": error,
             "stopped": stopped,
             "ready_s": ready_s,
             "process_wall_time_s": time.perf_counter() - t_start,
+            "round_ms_max": 1e3 * max(loop.stats.round_s) if loop is not None and loop.stats.round_s else None,
             "cpu_s": time.process_time(),
-            "payload_bytes": loop.agent.codec.payload_bytes,
+            "payload_bytes": loop.agent.codec.payload_bytes if loop is not None else 0,
             "published": {t: n for t, n in tr.seq.items() if t in ("candidate", "input")},
             "host": socket.gethostname(),
             "pid": os.getpid(),
@@ -248,13 +259,16 @@ def run_recorder_process(s, opts, network, ident: int = 0, out: Path | None = No
         except RunStopped as err:  # stopped during start-up: still collect what there is
             error, code = f"stopped during start-up: {err}", 1
         end = t0 + opts.ready_timeout_s + opts.run_timeout(s.duration_s)
-        while tap.stop is None and clock() < end:
+        while tap.stop is None and tap.lost is None and clock() < end:
             tap.idle(0.1)
             recording.tick()
-        if tap.stop is None:
+        if tap.lost is not None:  # the simulator died: no STOP and no report will come from it
+            error, code = f"PeerLost: {tap.name}: {tap.lost}", 1
+            expected = [key for key in expected if key != (SIM, 0)]
+        elif tap.stop is None:
             error, code = f"no STOP within the run bound ({end - t0:.0f} s)", 1
         # reports of everyone who took part (a process never seen will not report)
-        report_end = clock() + REPORT_TIMEOUT_S
+        report_end = clock() + (LOST_REPORT_S if tap.lost else REPORT_TIMEOUT_S)
         while clock() < report_end and any(key not in tap.reports for key in expected if key in tap.peer_states):
             tap.sleep(0.05)
         tap.sleep(0.1)  # stragglers still in flight
@@ -278,7 +292,10 @@ def run_recorder_process(s, opts, network, ident: int = 0, out: Path | None = No
         from cosim.rundir import write_run
 
         rec = assemble_record(s, reports, error=error)
+        if (SIM, 0) not in reports:
+            recover_trajectory(rec, files)
         rec.recorder = summary
+        rec.faults = faults_section(s, reports, [], summary)
         write_run(rec, out, extra_files=files, force=force)
         try:
             work.rmdir()
@@ -289,3 +306,54 @@ def run_recorder_process(s, opts, network, ident: int = 0, out: Path | None = No
     if error:
         print(f"dmpc record: {error}", flush=True)
     return code
+
+
+def recover_trajectory(rec, files: dict[str, Path]) -> None:
+    """The simulator left no report (it was killed): take the trajectory of ``rec`` from the recorder's
+    samples. z(k) of every robot is published at the start of step k, so the steps done are those up to
+    the last k whose poses, and all before it, are in; inputs and costs are those the agents sent (a
+    held input, :class:`cosim.sim_process.FaultSettings`, is not in them)."""
+    import pandas as pd
+
+    s = rec.scenario
+    pose_file, input_file = files.get("samples_pose.parquet"), files.get("samples_input.parquet")
+    if pose_file is None or not Path(pose_file).is_file():
+        return
+    poses = pd.read_parquet(pose_file).drop_duplicates(["k", "robot"])  # re-sends
+    poses = poses[(poses.k >= 0) & (poses.k <= s.steps) & (poses.robot >= 0) & (poses.robot < s.n)]
+    per_step = poses.groupby("k").robot.nunique()
+    full = set(per_step[per_step == s.n].index)
+    kk = 0
+    while kk in full:  # poses 0..kk-1 all in
+        kk += 1
+    if kk == 0:
+        return
+    done = poses[poses.k < kk]
+    rec.poses[done.k.to_numpy(), done.robot.to_numpy()] = done[["x", "y", "theta"]].to_numpy()
+    if input_file is not None and Path(input_file).is_file():
+        inputs = pd.read_parquet(input_file).drop_duplicates(["k", "robot"])
+        inputs = inputs[(inputs.k >= 0) & (inputs.k < kk - 1) & (inputs.robot >= 0) & (inputs.robot < s.n)]
+        k, r = inputs.k.to_numpy(), inputs.robot.to_numpy()
+        rec.inputs[k, r] = inputs[["v", "omega"]].to_numpy()
+        rec.costs[k, r] = inputs.cost.to_numpy()
+    rec.steps_done = kk - 1
+    note = f"trajectory of {kk - 1} steps recovered from the recorder's samples"
+    rec.error = f"{rec.error}; {note}" if rec.error else note
+
+
+def faults_section(s, reports: dict, events: list[dict], recorder: Optional[dict]) -> dict:
+    """The run's ``faults`` section (:mod:`cosim.summary`): what a lost robot means (the scenario's),
+    what the simulator saw (robots lost and rejoined, steps whose input was held per robot; None without
+    its report), the processes that ended early (``events`` of the launcher) and whether the recorder
+    captured everything."""
+    sim = reports.get(("sim", 0))
+    robots = list(sim.get("faults", [])) if sim else []
+    return {
+        "on_lost_robot": s.faults.on_lost_robot,
+        "hold_s": s.faults.hold_s,
+        "lost_robots": sorted({e["robot"] for e in robots if e.get("event") == "lost"}),
+        "robots": robots,
+        "held_inputs": list(sim.get("held_inputs", [])) if sim else None,
+        "processes": list(events),
+        "capture_complete": bool(recorder and recorder.get("complete_capture")),
+    }
