@@ -124,11 +124,11 @@ _ANY = SampleState.Any | ViewState.Any | InstanceState.Any
 #: a watched peer counts as lost this long after its last sign of life. Cyclone's own threads assert the
 #: liveliness of its heartbeat writer, so a busy peer stays alive and a killed one (or one whose host went
 #: away) is lost; measured on loopback: noticed 0.8 s after a SIGKILL with a 1 s lease
-ALIVE_LEASE_S = 2.0
+ALIVE_LEASE_S = 1.5
 #: how often a node looks at the liveliness of the peers it watches, s
 ALIVE_CHECK_S = 0.1
 #: bound on a node's last flush once a peer is lost (its readers still look matched until their lease ends)
-LOST_FLUSH_S = 1.0
+LOST_FLUSH_S = 0.5
 _ALIVE_QOS = Qos(Policy.Reliability.Reliable(duration(seconds=1)),
                  Policy.Liveliness.Automatic(duration(seconds=ALIVE_LEASE_S)))
 #: a timed wait shorter than this spins instead of blocking: the kernel timer overshoots a
@@ -157,6 +157,12 @@ class RunStopped(RunError):
         self.reason, self.source = reason, source
 
 
+#: added to every domain's configuration (:mod:`netem.ddsconfig`): how long deleting a writer waits for
+#: unacknowledged samples. :meth:`Node.flush` has already waited for every reader that is alive; Cyclone's
+#: default of 1 s per writer only waits for dead ones (measured: 2 s to delete an agent whose simulator died)
+_OWN_XML = ('<CycloneDDS><Domain Id="any"><Internal><WriterLingerDuration>50ms</WriterLingerDuration>'
+            '</Internal></Domain></CycloneDDS>')
+
 # One Cyclone domain object per domain id and process: a second Domain(id) in the same
 # process fails, and participants of one process share the domain's configuration.
 _DOMAINS: dict[int, list] = {}
@@ -165,7 +171,7 @@ _DOMAINS: dict[int, list] = {}
 def _acquire_domain(domain_id: int, xml: str) -> Domain:
     entry = _DOMAINS.get(domain_id)
     if entry is None:
-        entry = _DOMAINS[domain_id] = [Domain(domain_id, xml), 0, xml]
+        entry = _DOMAINS[domain_id] = [Domain(domain_id, xml + "," + _OWN_XML), 0, xml]
     elif entry[2] != xml:
         raise DdsError(f"domain {domain_id} is already configured differently in this process")
     entry[1] += 1
@@ -452,7 +458,10 @@ class Node:
 
     @_guarded("waiting for data")
     def wait(self, timeout_s: float) -> None:
-        """Block until data arrives on any reader or ``timeout_s`` passes."""
+        """Block until data arrives on any reader or ``timeout_s`` passes (a node that watches a peer
+        wakes every :data:`ALIVE_CHECK_S`: a dead peer sends nothing that would wake it)."""
+        if self._watched:
+            timeout_s = min(timeout_s, ALIVE_CHECK_S)
         if timeout_s > 0.0:
             self.ws.wait(int(timeout_s * 1e9))
 

@@ -95,6 +95,7 @@ class LaunchedRun:
 
     def __init__(self, node: LauncherNode, children: list[_Child], env: dict, logs: Path, t_launch: float):
         self.node, self.children, self._env, self._logs, self.t_launch = node, children, env, logs, t_launch
+        self.samples = logs.parent / "samples"  # where the recorder writes (its part files while it runs)
         self.argv: dict[str, list[str]] = {ch.name: ch.proc.args for ch in children}
 
     @property

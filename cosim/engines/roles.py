@@ -271,6 +271,9 @@ def run_recorder_process(s, opts, network, ident: int = 0, out: Path | None = No
         report_end = clock() + (LOST_REPORT_S if tap.lost else REPORT_TIMEOUT_S)
         while clock() < report_end and any(key not in tap.reports for key in expected if key in tap.peer_states):
             tap.sleep(0.05)
+            if tap.lost is not None and (SIM, 0) in expected:  # lost while waiting: it will not report
+                expected.remove((SIM, 0))
+                report_end = min(report_end, clock() + LOST_REPORT_S)
         tap.sleep(0.1)  # stragglers still in flight
         missing = [f"{r} {i}" for r, i in expected if (r, i) not in tap.reports]
         if missing and error is None:
@@ -279,8 +282,10 @@ def run_recorder_process(s, opts, network, ident: int = 0, out: Path | None = No
         error, code = _failure(err)
     finally:
         files = recording.close()
-        summary = recording.summary(tap.reports)
-        files = recording.separate_foreign(files, tap.reports)  # a stranger's samples kept apart
+        # a process of the run that was seen but never reported (killed) still sent its own samples
+        took_part = {**{p: {} for p in tap.peer_states if p[0] in (SIM, AGENT)}, **tap.reports}
+        summary = recording.summary(took_part)
+        files = recording.separate_foreign(files, took_part)  # a stranger's samples kept apart
         try:
             tap.report({"recorder": summary, "error": error, "files": sorted(files),
                         "host": socket.gethostname(), "pid": os.getpid(), "wall_time_s": clock() - t0, "cpu_s": time.process_time()})
