@@ -193,6 +193,7 @@ class Simulator:
 
     def _heard(self, k: int, i: int) -> None:
         """An input of robot i arrived while step k was collected: a lost robot rejoins."""
+        self._silent[i] = 0
         if i in self._lost:
             self._lost.discard(i)
             self.result.faults.append({"event": "rejoined", "robot": i, "k": k, "t_s": k * self.dt})

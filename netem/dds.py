@@ -291,7 +291,7 @@ class Node:
         self.peer_seen_at: dict[tuple[str, int], float] = {}
         self.reports: dict[tuple[str, int], dict] = {}
         self._watched: dict[tuple[str, int], list] = {}  # peer -> [liveliness reader, seen alive]
-        self._next_alive_check = 0.0
+        self._next_alive_check = clock()
         self.lost: Optional[str] = None  # why a watched peer counts as lost
         self._control_r = self.reader("control", LATCHED_QOS)
         self._ready_r = self.reader("ready", LATCHED_QOS)
@@ -363,6 +363,9 @@ class Node:
     def watch(self, role: str, ident: int) -> None:
         """Notice when peer (role, ident) dies (its :meth:`heartbeat` lapses): :attr:`lost` says so and
         :meth:`check` raises :class:`PeerLost`. A peer not seen alive yet is not lost."""
+        old = self._watched.get((role, ident))
+        if old is not None:
+            old[0].__del__()
         sub = self._subscriber(alive_partition(self.run_id, node_name(role, ident)))
         self._watched[(role, ident)] = [DataReader(sub, self.topic("ready"), _ALIVE_QOS), False]
 
@@ -370,15 +373,21 @@ class Node:
         now = clock()
         if self.lost is not None or not self._watched or now < self._next_alive_check:
             return
+        if now - self._next_alive_check > ALIVE_LEASE_S:
+            # this process did not run for a lease (SIGSTOP, starved): its readers saw every peer's lease
+            # lapse, and Cyclone does not revive a writer that only asserts liveliness; watch afresh
+            for peer in list(self._watched):
+                self.watch(*peer)
         self._next_alive_check = now + ALIVE_CHECK_S
         for (role, ident), entry in self._watched.items():
             try:
                 alive = entry[0].get_liveliness_changed_status().alive_count > 0
+                known = entry[0].get_subscription_matched_status().current_count > 0
             except DDSException as err:
                 raise DdsError(f"{self.name}: watching {node_name(role, ident)}: {err}") from None
             if alive:
                 entry[1] = True
-            elif entry[1]:
+            elif entry[1] and known:  # matched but silent: dead
                 self.lost = (f"{node_name(role, ident)} lost: no sign of life for {ALIVE_LEASE_S:g} s "
                              "(killed, or its host is unreachable)")
 

@@ -39,7 +39,7 @@ def paper(**changes):
 
 def no_wait(**changes):
     """The paper example on dds, no-wait with a short deadline (a dead peer costs 0.15 s per step)."""
-    return paper(engine="dds", policy={"name": "no-wait", "deadline_s": 0.05}, faults=CARRY_ON, **changes)
+    return paper(**{"engine": "dds", "policy": {"name": "no-wait", "deadline_s": 0.05}, "faults": CARRY_ON, **changes})
 
 
 class Schedule:
