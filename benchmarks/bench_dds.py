@@ -76,8 +76,7 @@ ECHO = textwrap.dedent("""
         from netem.dds import AgentTransport
         from netem.topology import Roster
         from netem.messages import Candidate
-        from netem.settings import NetworkProfile
-        tr = AgentTransport(1, Roster(2, 0), profile=NetworkProfile(), domain_id=domain, run_id="pp")
+        tr = AgentTransport(1, Roster(2, 0), domain_id=domain, run_id="pp", relayed=mode == "relayed")
         done = 0
         while done < rounds:
             for m in tr.receive("candidate", 5.0):
@@ -137,19 +136,14 @@ def ping_pong(mode: str, domain: int, rounds: int) -> np.ndarray:
             del w, r, ws, dp, dom
         else:
             from netem.dds import AgentTransport
-        from netem.topology import Roster
             from netem.messages import Candidate
-            from netem.settings import NetworkProfile
+            from netem.topology import Roster
 
-            tr = AgentTransport(0, Roster(2, 0), profile=NetworkProfile(), domain_id=domain, run_id="pp")
-            emulator = tr._cand.em
-            while tr._writers["candidate"].get_publication_matched_status().current_count < 1 or \
-                    tr._cand.reader.get_subscription_matched_status().current_count < 1:
+            tr = AgentTransport(0, Roster(2, 0), domain_id=domain, run_id="pp", relayed=mode == "relayed")
+            while tr.data_writer("candidate").get_publication_matched_status().current_count < 1 or \
+                    tr.inputs["candidate"].reader.get_subscription_matched_status().current_count < 1:
                 time.sleep(0.01)
             for k in range(rounds + 100):
-                # blocks of BLOCK round trips alternate with and without this side's emulation, so both
-                # see the same load of the shared cores; odd blocks are the emulated ones
-                tr._cand.em = emulator if (k // BLOCK) % 2 else None
                 t = time.perf_counter()
                 tr.send("candidate", Candidate(sender=0, k=k, p=0, codec=1, model=0, code=code))
                 got = False
