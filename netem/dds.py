@@ -125,6 +125,8 @@ _ANY = SampleState.Any | ViewState.Any | InstanceState.Any
 #: liveliness of its heartbeat writer, so a busy peer stays alive and a killed one (or one whose host went
 #: away) is lost; measured on loopback: noticed 0.8 s after a SIGKILL with a 1 s lease
 ALIVE_LEASE_S = 1.5
+#: a process that did not run for a lease watches its peers afresh; each must show itself within this, s
+REWATCH_S = 4 * ALIVE_LEASE_S
 #: how often a node looks at the liveliness of the peers it watches, s
 ALIVE_CHECK_S = 0.1
 #: bound on a node's last flush once a peer is lost (its readers still look matched until their lease ends)
@@ -160,8 +162,10 @@ class RunStopped(RunError):
 #: added to every domain's configuration (:mod:`netem.ddsconfig`): how long deleting a writer waits for
 #: unacknowledged samples. :meth:`Node.flush` has already waited for every reader that is alive; Cyclone's
 #: default of 1 s per writer only waits for dead ones (measured: 2 s to delete an agent whose simulator died)
+#: and the participant lease: a process frozen for 10 s (issue 11) must stay matched, so what it missed is
+#: repaired when it resumes (Cyclone's default lease of 10 s dropped it; its last report never arrived)
 _OWN_XML = ('<CycloneDDS><Domain Id="any"><Internal><WriterLingerDuration>50ms</WriterLingerDuration>'
-            '</Internal></Domain></CycloneDDS>')
+            '</Internal><Discovery><LeaseDuration>30s</LeaseDuration></Discovery></Domain></CycloneDDS>')
 
 # One Cyclone domain object per domain id and process: a second Domain(id) in the same
 # process fails, and participants of one process share the domain's configuration.
@@ -367,7 +371,10 @@ class Node:
         if old is not None:
             old[0].__del__()
         sub = self._subscriber(alive_partition(self.run_id, node_name(role, ident)))
-        self._watched[(role, ident)] = [DataReader(sub, self.topic("ready"), _ALIVE_QOS), False]
+        # [reader, seen alive, watched afresh until]: a peer seen before must show itself again by then
+        seen = old is not None and old[1]
+        self._watched[(role, ident)] = [DataReader(sub, self.topic("ready"), _ALIVE_QOS), seen,
+                                        clock() + REWATCH_S if seen else 0.0]
 
     def _check_alive(self) -> None:
         now = clock()
@@ -386,8 +393,8 @@ class Node:
             except DDSException as err:
                 raise DdsError(f"{self.name}: watching {node_name(role, ident)}: {err}") from None
             if alive:
-                entry[1] = True
-            elif entry[1] and known:  # matched but silent: dead
+                entry[1], entry[2] = True, 0.0
+            elif entry[1] and (now > entry[2] if entry[2] else known):  # matched but silent: dead
                 self.lost = (f"{node_name(role, ident)} lost: no sign of life for {ALIVE_LEASE_S:g} s "
                              "(killed, or its host is unreachable)")
 
