@@ -295,7 +295,8 @@ class Node:
         self.peer_seen_at: dict[tuple[str, int], float] = {}
         self.reports: dict[tuple[str, int], dict] = {}
         self._watched: dict[tuple[str, int], list] = {}  # peer -> [liveliness reader, seen alive]
-        self._next_alive_check = clock()
+        self._next_alive_check = self._next_beat = clock()
+        self._beat: Optional[DataWriter] = None  # the heartbeat writer, if watchers may watch this node
         self.lost: Optional[str] = None  # why a watched peer counts as lost
         self._control_r = self.reader("control", LATCHED_QOS)
         self._ready_r = self.reader("ready", LATCHED_QOS)
@@ -360,8 +361,17 @@ class Node:
         return self.reader(topic, qos, rx_partition(self.run_id, self.name) if self.relayed else None)
 
     def heartbeat(self) -> None:
-        """Let watchers see this node alive (:meth:`watch`): a writer whose liveliness DDS asserts."""
-        self.writer("ready", _ALIVE_QOS, alive_partition(self.run_id, self.name), key="alive")
+        """Let watchers see this node alive (:meth:`watch`): a writer whose liveliness DDS asserts, and
+        :meth:`pump` writes to every third of a lease (Cyclone revives a lapsed writer only on a write)."""
+        self._beat = self.writer("ready", _ALIVE_QOS, alive_partition(self.run_id, self.name), key="alive")
+
+    @_guarded("writing its heartbeat")
+    def _heartbeat(self) -> None:
+        now = clock()
+        if self._beat is not None and now >= self._next_beat:
+            self._next_beat = now + ALIVE_LEASE_S / 3
+            self._beat.write(to_idl(Ready(role=self.role, id=self.ident, run=self.run_id,
+                                          state=int(ReadyState.READY), pid=os.getpid(), host="", detail="")))
 
     @_guarded("watching a peer")
     def watch(self, role: str, ident: int) -> None:
@@ -443,6 +453,7 @@ class Node:
         for fn in self._pumps:
             fn()
         self._check_alive()
+        self._heartbeat()
         for cmd in take_control(self._control_r):
             if self.run_id and cmd.run != self.run_id:
                 continue
@@ -476,7 +487,7 @@ class Node:
     def wait(self, timeout_s: float) -> None:
         """Block until data arrives on any reader or ``timeout_s`` passes (a node that watches a peer
         wakes every :data:`ALIVE_CHECK_S`: a dead peer sends nothing that would wake it)."""
-        if self._watched:
+        if self._watched or self._beat is not None:
             timeout_s = min(timeout_s, ALIVE_CHECK_S)
         if timeout_s > 0.0:
             self.ws.wait(int(timeout_s * 1e9))
