@@ -38,7 +38,7 @@ from agents.settings import CodecSettings, ControllerSettings, FormationSettings
 from cosim.plants.settings import DEFAULT_FMU, ExactPlantSettings, FmuPlantSettings, plant_kind
 from cosim.resources import is_name, shipped
 from cosim.security import SecuritySettings
-from cosim.sim_process import Pacing
+from cosim.sim_process import FaultSettings, Pacing
 from dmpc.errors import ConfigError
 from netem.settings import NetworkProfile
 
@@ -78,6 +78,7 @@ class Scenario(BaseModel):
     network: NetworkProfile = NetworkProfile()
     security: Optional[SecuritySettings] = Field(None, description="DDS Security of every participant "
                                                  "(docs/security.md); None: an open network")
+    faults: FaultSettings = FaultSettings()  # what a lost robot means (cosim.sim_process)
 
     @model_validator(mode="after")
     def _check(self) -> "Scenario":
