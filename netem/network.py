@@ -28,7 +28,7 @@ from __future__ import annotations
 import heapq
 import itertools
 from dataclasses import dataclass
-from typing import Any, Optional
+from typing import Any, Iterable, Optional
 
 from netem.links import Link, LinkStats, Medium, derive_seed, packets_of, wire_bytes
 from netem.settings import NetworkProfile, WifiMedium
@@ -147,27 +147,36 @@ class Network:
         heap = self._heap
         if not heap or heap[0][0] > t:
             return []
-        first = heap[0][0]
-        out = []
-        while heap and heap[0][0] == first:
-            t_d, _, dst, topic, item, t_send = heapq.heappop(heap)
-            out.append(Delivery(t_d, dst, topic, item, t_send))
-        return out
+        return pop_instant(heap)
 
     def stats(self) -> dict[str, Any]:
         """Per receiving node and topic: totals over the links into it; and the medium's counts."""
-        per: dict[str, dict[str, LinkStats]] = {}
-        for (topic, _src, dst), ln in sorted(self._links.items()):
-            per.setdefault(dst, {}).setdefault(topic, LinkStats()).add(ln.stats)
-        out: dict[str, Any] = {"nodes": {n: {t: st.as_dict() for t, st in topics.items()}
-                                         for n, topics in per.items()}}
-        totals: dict[str, LinkStats] = {}
-        for topics in per.values():
-            for topic, st in topics.items():
-                totals.setdefault(topic, LinkStats()).add(st)
-        out["topics"] = {t: st.as_dict() for t, st in totals.items()}
+        out = link_stats((key, ln.stats) for key, ln in self._links.items())
         if self.medium is not None:
             out["medium"] = {"samples": self.medium.samples, "dropped": self.medium.dropped}
         if self.channel is not None:
             out["medium"] = {"model": "wifi", **self.channel.stats_dict()}
         return out
+
+
+def pop_instant(heap: list) -> list[Delivery]:
+    """Pop every delivery of the earliest instant from a heap of (t, order, dst, topic, item, t_send)."""
+    first = heap[0][0]
+    out = []
+    while heap and heap[0][0] == first:
+        t_d, _, dst, topic, item, t_send = heapq.heappop(heap)
+        out.append(Delivery(t_d, dst, topic, item, t_send))
+    return out
+
+
+def link_stats(links: Iterable[tuple[tuple[str, str, str], LinkStats]]) -> dict[str, Any]:
+    """The summary's ``nodes`` (per receiver and topic) and ``topics`` totals over (topic, src, dst) counts."""
+    per: dict[str, dict[str, LinkStats]] = {}
+    for (topic, _src, dst), st in sorted(links, key=lambda kv: kv[0]):
+        per.setdefault(dst, {}).setdefault(topic, LinkStats()).add(st)
+    totals: dict[str, LinkStats] = {}
+    for topics in per.values():
+        for topic, st in topics.items():
+            totals.setdefault(topic, LinkStats()).add(st)
+    return {"nodes": {n: {t: st.as_dict() for t, st in topics.items()} for n, topics in per.items()},
+            "topics": {t: st.as_dict() for t, st in totals.items()}}

@@ -34,7 +34,7 @@ from typing import Any, Optional
 
 from dmpc.errors import ConfigError, RunError
 from netem.links import IPV4_BYTES, UDP_BYTES, Link, LinkStats, derive_seed, packets_of, wire_bytes
-from netem.network import Delivery
+from netem.network import Delivery, link_stats, pop_instant
 from netem.settings import NetworkProfile, WifiMedium
 from netem.topology import SIM, Roster
 
@@ -246,7 +246,7 @@ class Ns3Network:
         heap, ch = self._heap, self.channel
         while True:
             if heap and heap[0][0] <= ch.now:
-                return self._pop()
+                return pop_instant(self._heap)
             limit = min(t, heap[0][0]) if heap else t
             if limit == math.inf:
                 if not self._flight:
@@ -258,34 +258,20 @@ class Ns3Network:
             if not got and not (heap and heap[0][0] <= limit):
                 return []
 
-    def _pop(self) -> list[Delivery]:
-        heap = self._heap
-        first = heap[0][0]
-        out = []
-        while heap and heap[0][0] == first:
-            t_d, _, dst, topic, item, t_send = heapq.heappop(heap)
-            out.append(Delivery(t_d, dst, topic, item, t_send))
-        return out
-
     def stats(self) -> dict[str, Any]:
         """As :meth:`netem.network.Network.stats`; a copy ns-3 never delivered counts as lost."""
         lost: dict[tuple[str, str, str], int] = {}
         for topic, src, _, _, _, _, left in self._flight.values():
             for dst in left:
                 lost[(topic, src, dst)] = lost.get((topic, src, dst), 0) + 1
-        per: dict[str, dict[str, LinkStats]] = {}
-        for key, ln in sorted(self._links.items()):
+        counts = []
+        for key, ln in self._links.items():
             st = LinkStats()
             st.add(ln.stats)
             st.packets += lost.get(key, 0)
             st.lost += lost.get(key, 0)
-            per.setdefault(key[2], {}).setdefault(key[0], LinkStats()).add(st)
-        totals: dict[str, LinkStats] = {}
-        for topics in per.values():
-            for topic, st in topics.items():
-                totals.setdefault(topic, LinkStats()).add(st)
-        return {"nodes": {n: {t: st.as_dict() for t, st in topics.items()} for n, topics in per.items()},
-                "topics": {t: st.as_dict() for t, st in totals.items()},
+            counts.append((key, st))
+        return {**link_stats(counts),
                 "medium": {"model": "ns3", "frames": int(self.channel.ch.sent),
                            "background_frames": int(self.channel.ch.backgroundSent)}}
 
