@@ -121,7 +121,8 @@ class Scenario(BaseModel):
 
 
 # -- 1. names -----------------------------------------------------------------------------------
-def _read_yaml(path: Path, what: str) -> Any:
+def read_yaml(path: Path, what: str) -> Any:
+    """The YAML document of ``path``; a ConfigError naming ``what`` and the file if it cannot be."""
     try:
         return yaml.safe_load(path.read_text(encoding="utf-8"))
     except UnicodeDecodeError as err:
@@ -148,7 +149,7 @@ def network_mapping(value: str) -> dict:
                               "named without .yaml, e.g. network: lab_wifi)")
     else:
         path = shipped("network", value, "network")
-    doc = _read_yaml(path, "network profile") or {}
+    doc = read_yaml(path, "network profile") or {}
     if not isinstance(doc, dict):
         raise ConfigError(f"network: {str(path)!r} holds a {type(doc).__name__}, not a mapping of settings")
     return doc
@@ -276,7 +277,7 @@ def scenario_file(path: str | Path) -> Path:
 def load_scenario(path: str | Path, overrides: Optional[list[str]] = None) -> Scenario:
     """Read a scenario file (or a shipped scenario by name), override and validate it."""
     path = scenario_file(path)
-    doc = _read_yaml(path, "scenario file")
+    doc = read_yaml(path, "scenario file")
     if doc is None:
         raise ConfigError(f"{path}: empty file")
     return validate_scenario(doc, overrides)

@@ -30,7 +30,7 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from cosim.config import Scenario, dump_scenario, format_validation_error, load_scenario, scenario_file
+from cosim.config import Scenario, dump_scenario, format_validation_error, load_scenario, read_yaml, scenario_file
 from cosim.resources import is_name, root
 from dmpc.errors import ConfigError
 
@@ -107,13 +107,9 @@ def spec_file(target: str) -> Optional[Path]:
 
 def load_spec(path: Path) -> tuple[SweepSpec, Path]:
     """A spec file and the base scenario file it names."""
+    doc = read_yaml(Path(path), "sweep spec")
     try:
-        doc = yaml.safe_load(Path(path).read_text(encoding="utf-8"))
         spec = SweepSpec.model_validate(doc)
-    except OSError as err:
-        raise ConfigError(f"sweep spec {str(path)!r} cannot be read: {err.strerror}") from None
-    except yaml.YAMLError as err:
-        raise ConfigError(f"sweep spec {str(path)!r} is not valid YAML ({str(err).splitlines()[0]})") from None
     except ValidationError as err:
         raise ConfigError(f"sweep spec {str(path)!r}: {format_validation_error(err)}") from None
     relative = Path(path).parent / spec.base
