@@ -86,7 +86,7 @@ class Gate:
             u = self.codec.unpack(m.codec, m.model, m.code)
         except CodecError as err:
             return _codec_reason(err)
-        if np.any(u < self._lo) or np.any(u > self._hi):
+        if (u < self._lo).any() or (u > self._hi).any():  # the methods: no np.any wrapper per sample
             return "out_of_bounds"
         self.decoded[key] = (m.code, u)
         return None

@@ -35,6 +35,7 @@ class AgentReport(TypedDict, total=False):
     deadline_misses: int  # iterations that ended without every awaited message (no-wait)
     late_discarded: int  # samples of an earlier step that arrived after it ended
     armijo_failures: int  # iterations whose line search found no sufficient decrease
+    unresolved: int  # iterations whose search stopped: no decrease resolvable above J's rounding
     eliminations: int  # directions removed by the convex-like check (eq. 19-20)
     # the process loop (agents.process.AgentLoop)
     steps_run: int
@@ -71,7 +72,7 @@ def agent_report(agent: Agent, policy: Policy, loop_stats: Optional[object] = No
         received_fraction=m.received_fraction, newer_used=m.newer, stale_used=m.stale, missing=m.missing,
         rejected=sum(agent.gate.rejected.values()), rejected_by=dict(agent.gate.rejected),
         duplicates=agent.gate.duplicates, resends=ps.resends, deadline_misses=ps.deadline_misses, late_discarded=ps.late,
-        armijo_failures=o.armijo_failures, eliminations=o.eliminations,
+        armijo_failures=o.armijo_failures, unresolved=o.unresolved, eliminations=o.eliminations,
     )
     if loop_stats is not None:
         out.update(_loop_fields(loop_stats))

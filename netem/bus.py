@@ -18,7 +18,9 @@ from __future__ import annotations
 import dataclasses
 import heapq
 import itertools
+import math
 from collections import deque
+from operator import attrgetter
 from typing import Any, Callable, Optional
 
 from dmpc.errors import RunError
@@ -30,6 +32,16 @@ from netem.wire import payload_size
 
 #: tap(topic, sender node, message): sees every sample as it is sent (training data, tests)
 Tap = Callable[[str, str, Any], None]
+
+
+def _copier(cls: type) -> Callable[[Any, int], Any]:
+    """``copy(msg, seq)``: what ``dataclasses.replace(msg, seq=seq)`` gives, without its per-call
+    field inspection (the message's ``__init__`` still runs, with the same arguments)."""
+    names = [f.name for f in dataclasses.fields(cls) if f.init and f.name != "seq"]
+    get = attrgetter(*names)
+    if len(names) == 1:
+        return lambda msg, seq: cls(get(msg), seq=seq)
+    return lambda msg, seq: cls(*get(msg), seq=seq)
 
 
 #: a loop that polls this often in a row, at one instant, without waiting, would never let time pass
@@ -74,6 +86,7 @@ class VirtualBus:
         self._timers: list[tuple[float, int, str, int]] = []
         self._order = itertools.count()
         self.sent: dict[tuple[str, str], int] = {}  # (node, topic) -> samples published
+        self._copiers: dict[type, Callable[[Any, int], Any]] = {}
 
     def clock(self) -> float:
         """The virtual time in seconds (what a loop's ``now`` returns)."""
@@ -94,7 +107,10 @@ class VirtualBus:
         key = (src, topic)
         n = self.sent.get(key, 0)
         self.sent[key] = n + 1
-        msg = dataclasses.replace(msg, seq=n & 0xFFFFFFFF)  # a copy: a re-send must not alter a delivered one
+        copy = self._copiers.get(type(msg))
+        if copy is None:
+            copy = self._copiers[type(msg)] = _copier(type(msg))
+        msg = copy(msg, n & 0xFFFFFFFF)  # a copy: a re-send must not alter a delivered one
         for tap in self.taps:
             tap(topic, src, msg)
         if self.network is not None:
@@ -134,7 +150,7 @@ class VirtualBus:
                     continue
                 p.waiting = req.topic
                 p.token += 1
-                if req.timeout_s != float("inf"):
+                if req.timeout_s != math.inf:
                     heapq.heappush(self._timers, (self.now + req.timeout_s, next(self._order), name, p.token))
                 return
         except StopIteration as done:

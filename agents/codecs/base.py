@@ -81,6 +81,15 @@ class Codec(ABC):
     def payload_bytes(self) -> int:
         return self.code_length * self.wire_dtype.itemsize
 
+    def _wire(self) -> tuple[int, int, int]:
+        """(:attr:`wire_id`, :attr:`fingerprint`, :attr:`payload_bytes`), worked out on the first
+        message only: a codec's parameters are fixed when it is built, and rebuilding the names
+        from the dtype on every received message was a measurable share of a closed loop."""
+        wire = self.__dict__.get("_wire_key")
+        if wire is None:
+            wire = self.__dict__["_wire_key"] = (self.wire_id, self.fingerprint, self.payload_bytes)
+        return wire
+
     def pack(self, u: np.ndarray) -> bytes:
         """Wire bytes of the code of u."""
         return self.code_to_bytes(self.encode(u))
@@ -96,13 +105,14 @@ class Codec(ABC):
     def unpack(self, codec: int, model: int, data: bytes) -> np.ndarray:
         """Decoded candidate (H, 2) from a message's codec id, model fingerprint and code bytes,
         or :class:`CodecError` naming the problem."""
-        if codec != self.wire_id:
+        wire_id, fingerprint, payload_bytes = self._wire()
+        if codec != wire_id:
             got = CODEC_IDS.get(codec, f"unknown codec id {codec}")
             raise CodecError(f"codec {got!r} is not this agent's codec {self.wire_name!r}")
-        if model != self.fingerprint:
+        if model != fingerprint:
             raise CodecError(f"model fingerprint {model:08x} is not this agent's {self.id!r} "
                              f"({self.fingerprint:08x})")
-        if len(data) != self.payload_bytes:
+        if len(data) != payload_bytes:
             raise CodecError(f"code has {len(data)} bytes, codec {self.id!r} expects {self.payload_bytes}")
         code = self.bytes_to_code(data)
         # a finite sum proves every value finite (inf and nan propagate); an
