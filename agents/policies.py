@@ -63,22 +63,33 @@ class _Gathering:
         self._held: dict[int, dict[tuple[int, int], Candidate]] = {}
 
     def _take_in(self, arrivals: Iterable[Candidate], k: int, p: int) -> None:
+        held = self._held
         for msg in arrivals:
-            key = (msg.k, msg.p)
             if msg.k < k:
                 self.stats.late += 1
-            elif key >= (k, p):  # an older one of this step is of no use any more
-                self._held.setdefault(msg.sender, {})[key] = msg
+            elif msg.k > k or msg.p >= p:  # an older one of this step is of no use any more
+                box = held.get(msg.sender)
+                if box is None:
+                    box = held[msg.sender] = {}
+                box[(msg.k, msg.p)] = msg
 
     def _prune(self, k: int, p: int) -> None:
         """Forget what is older than (k, p) (the agent moved on, e.g. skipped steps)."""
+        kp = (k, p)
         for held in self._held.values():
-            for key in [key for key in held if key < (k, p)]:
-                del held[key]
+            if held:
+                for key in [key for key in held if key < kp]:
+                    del held[key]
 
     def _ready(self, peers: list[int], inbox: Inbox, k: int, p: int) -> bool:
         """Every peer's (k, p) or a newer one has arrived."""
-        return all(self._held.get(j) or (j in inbox and (inbox[j].k, inbox[j].p) >= (k, p)) for j in peers)
+        held = self._held
+        for j in peers:
+            if not held.get(j):
+                m = inbox.get(j)
+                if m is None or m.k < k or (m.k == k and m.p < p):
+                    return False
+        return True
 
     def _select(self, peers: list[int], inbox: Inbox, k: int, p: int) -> None:
         """Put each peer's awaited (k, p), else its newest, into the inbox; drop what is used up."""
@@ -93,8 +104,8 @@ class _Gathering:
                     continue
                 msg = held[max(same_step)]
             inbox[j] = msg
-            used = (msg.k, msg.p)  # a newer one used now makes the ones before it useless
-            for key in [key for key in held if key <= (k, p) or key < used]:
+            used = max((msg.k, msg.p), (k, p + 1))  # a newer one used now makes the ones before it useless
+            for key in [key for key in held if key < used]:
                 del held[key]
 
 
