@@ -10,6 +10,11 @@ the ratio of old to new is printed beside it.
 Standards (issue 10): ≤ 25 µs per agent-iteration at N = 2; closed loop ≥ 1500x real
 time for the N = 2 paper example inproc, ≥ 250x for N = 6.
 
+The closed loop is also measured on the tree as it was before the faster loop
+around the optimizer (gate, policies, codec, bus: :data:`BASELINE`), extracted with
+``git archive`` into a temporary directory and run by this script in a child process
+(``--worker``) in the same run.
+
     .venv/bin/python benchmarks/bench_optimizer.py [--repeats R]
 """
 
@@ -17,7 +22,13 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
+import os
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -31,6 +42,9 @@ from cosim.engines.inproc import run_inproc
 from cosim.tasks import circle_offsets, random_task
 
 CTRL = ControllerSettings()
+ROOT = Path(__file__).resolve().parents[1]
+#: main before the faster closed loop (gate, policies, codec, bus), with the faster optimizer already in
+BASELINE = "4b82dfb"
 
 
 class LegacyCost(CompiledCost):
@@ -180,25 +194,51 @@ def code_path(name: str):
         cosim.wiring.DistributedOptimizer, cosim.wiring.CompiledCost = saved
 
 
-def closed_loop(s, repeats: int) -> dict[str, tuple[float, float, float]]:
+def closed_loop(s, repeats: int, paths=tuple(PATHS)) -> dict[str, tuple[float, float, float]]:
     """Per code path: best real-time factor (wall clock, CPU time) of interleaved repeats, final cost.
 
     The CPU-time factor (T over this process's CPU time) leaves out the time other
     processes of a loaded machine take from this one.
     """
-    wall, cpu, final = {k: 0.0 for k in PATHS}, {k: 0.0 for k in PATHS}, {}
-    for name in PATHS:
+    wall, cpu, final = {k: 0.0 for k in paths}, {k: 0.0 for k in paths}, {}
+    for name in paths:
         with code_path(name):
             run_inproc(s)  # warm: compile/load the cost
     for _ in range(repeats):
-        for name in PATHS:
+        for name in paths:
             with code_path(name):
                 t = time.process_time()
                 summary = run_inproc(s).summary()
                 cpu[name] = max(cpu[name], s.duration_s / (time.process_time() - t))
             wall[name] = max(wall[name], summary["real_time_factor"])
             final[name] = summary["final_cost"]
-    return {k: (wall[k], cpu[k], final[k]) for k in PATHS}
+    return {k: (wall[k], cpu[k], final[k]) for k in paths}
+
+
+def scenarios():
+    """(label, scenario, standard x real time) of the closed-loop figures."""
+    paper = load_scenario("paper_example_n2", ["plant={model: exact_unicycle}"])
+    doc6 = random_task(0, 6, duration_s=100.0)
+    doc6["plant"] = {"model": "exact_unicycle"}
+    return [("N = 2 paper example", paper, 1500), ("N = 6 random task", validate_scenario(doc6), 250)]
+
+
+def worker(repeats: int) -> None:
+    """Print this tree's own closed-loop figures as JSON (run inside the baseline's tree)."""
+    print(json.dumps({label: closed_loop(s, repeats, ("new",))["new"] for label, s, _ in scenarios()}))
+
+
+def baseline_loops(rev: str, repeats: int) -> dict[str, list[float]]:
+    """The closed-loop figures of commit ``rev``: its tree extracted to a temporary directory."""
+    with tempfile.TemporaryDirectory() as tmp:
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], check=True, capture_output=True).stdout
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
+        os.symlink("../configs", Path(tmp) / "cosim" / "configs")  # shipped scenarios by name
+        script = Path(tmp) / "benchmarks" / "bench_optimizer_worker.py"
+        script.write_text(Path(__file__).read_text())
+        out = subprocess.run([sys.executable, str(script), "--worker", "--repeats", str(repeats)], cwd=tmp,
+                             env={**os.environ, "PYTHONPATH": tmp}, check=True, capture_output=True, text=True)
+    return json.loads(out.stdout.splitlines()[-1])
 
 
 def verdict(ok: bool) -> str:
@@ -208,7 +248,10 @@ def verdict(ok: bool) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5, help="repeats per figure (the best is kept)")
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.worker:
+        return worker(args.repeats)
     print(f"agent-iteration (gradient + Armijo + convex-like check), H = 20, best of {args.repeats}")
     print(f"{'N':>3} {'new':>10} {'old':>10} {'old/new':>8} {'CasADi Function':>16}")
     for n in (2, 4, 6):
@@ -217,16 +260,18 @@ def main() -> None:
         slow = per_iteration(LegacyOptimizer, CasadiFunctionCost, n, 100, 2)
         bar = f"  standard ≤ 25 µs: {verdict(fast <= 25e-6)}" if n == 2 else ""
         print(f"{n:>3} {fast * 1e6:>8.1f}µs {old * 1e6:>8.1f}µs {old / fast:>7.2f}x {slow * 1e6:>14.0f}µs{bar}")
-    paper = load_scenario("paper_example_n2", ["plant={model: exact_unicycle}"])
-    doc6 = random_task(0, 6, duration_s=100.0)
-    doc6["plant"] = {"model": "exact_unicycle"}
-    print(f"closed loop, inproc, exact plant (best of {args.repeats}, the code paths interleaved)")
-    for label, s, bar in (("N = 2 paper example", paper, 1500), ("N = 6 random task", validate_scenario(doc6), 250)):
+    print(f"closed loop, inproc, exact plant (best of {args.repeats}, the code paths interleaved; "
+          f"'{BASELINE}': that commit's tree, in a child process)")
+    base = baseline_loops(BASELINE, args.repeats)
+    for label, s, bar in scenarios():
         res = closed_loop(s, args.repeats)
         (new, new_cpu, cost_new), (old, old_cpu, cost_old) = res["new"], res["old"]
-        print(f"  {label}: new {new:7.1f}x, old {old:7.1f}x real time ({new / old:.2f}x); on CPU time "
-              f"new {new_cpu:7.1f}x, old {old_cpu:7.1f}x ({new_cpu / old_cpu:.2f}x)   standard ≥ {bar}x: "
-              f"{verdict(new >= bar)}   final cost new {cost_new:.3g}, old {cost_old:.3g}")
+        b_wall, b_cpu, b_cost = base[label]
+        print(f"  {label}: new {new:7.1f}x, old {old:7.1f}x, {BASELINE} {b_wall:7.1f}x real time "
+              f"({new / old:.2f}x, {new / b_wall:.2f}x); on CPU time new {new_cpu:7.1f}x, old {old_cpu:7.1f}x, "
+              f"{BASELINE} {b_cpu:7.1f}x ({new_cpu / old_cpu:.2f}x, {new_cpu / b_cpu:.2f}x)   "
+              f"standard ≥ {bar}x: {verdict(new >= bar)}   final cost new {cost_new:.3g}, old {cost_old:.3g}, "
+              f"{BASELINE} {b_cost:.3g}")
 
 
 if __name__ == "__main__":
