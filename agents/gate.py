@@ -37,6 +37,9 @@ MAX_AHEAD = 2
 #: a decoded candidate may exceed the input box by this share of its width before it is refused
 BOUNDS_SLACK = 0.5
 
+#: np.any without its Python wrappers (a few µs per received sample)
+_any = np.logical_or.reduce
+
 REASONS = ("malformed", "unknown_sender", "implausible_step", "replay", "codec", "length", "non_finite",
            "out_of_bounds", "conflict")
 
@@ -86,7 +89,7 @@ class Gate:
             u = self.codec.unpack(m.codec, m.model, m.code)
         except CodecError as err:
             return _codec_reason(err)
-        if (u < self._lo).any() or (u > self._hi).any():  # the methods: no np.any wrapper per sample
+        if _any(u < self._lo, None) or _any(u > self._hi, None):
             return "out_of_bounds"
         self.decoded[key] = (m.code, u)
         return None

@@ -117,6 +117,6 @@ class Codec(ABC):
         code = self.bytes_to_code(data)
         # a finite sum proves every value finite (inf and nan propagate); an
         # overflowing sum means values near 1e308, which no bounded input code has
-        if not math.isfinite(code.sum()):
+        if not math.isfinite(np.add.reduce(code, None)):  # code.sum() without its Python wrapper
             raise CodecError("code contains non-finite or absurdly large values")
         return self.decode(code)
