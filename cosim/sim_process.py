@@ -21,6 +21,7 @@ result so far kept in :attr:`Simulator.result`.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Callable, Literal, Optional
@@ -144,7 +145,7 @@ class Simulator:
             return "unknown_robot"
         if m.k > k:
             return "implausible_step"
-        if not (np.isfinite(m.v) and np.isfinite(m.omega)):
+        if not (math.isfinite(m.v) and math.isfinite(m.omega)):
             return "non_finite"
         if self.input_bounds is not None:
             lo, hi = self.input_bounds

@@ -87,6 +87,7 @@ class VirtualBus:
         self._order = itertools.count()
         self.sent: dict[tuple[str, str], int] = {}  # (node, topic) -> samples published
         self._copiers: dict[type, Callable[[Any, int], Any]] = {}
+        self._receivers: dict[tuple[str, str], list[str]] = {}
 
     def clock(self) -> float:
         """The virtual time in seconds (what a loop's ``now`` returns)."""
@@ -116,7 +117,10 @@ class VirtualBus:
         if self.network is not None:
             self.network.send(self.now, topic, src, msg, payload_size(msg))
             return
-        for dst in self.roster.topology(topic, src):
+        receivers = self._receivers.get(key)
+        if receivers is None:  # the roster is fixed for the run: ask it once per (node, topic)
+            receivers = self._receivers[key] = self.roster.topology(topic, src)
+        for dst in receivers:
             self._arrive(dst, topic, msg)
 
     def _arrive(self, dst: str, topic: str, msg: Any) -> None:
