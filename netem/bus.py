@@ -127,7 +127,11 @@ class VirtualBus:
         box = self._inbox.get(dst)
         if box is None:  # no loop at that node (e.g. a test without a simulator)
             return
-        box.setdefault(topic, []).append(msg)
+        got = box.get(topic)
+        if got is None:
+            box[topic] = [msg]
+        else:
+            got.append(msg)
         p = self._procs[dst]
         if p.waiting == topic:
             p.waiting = None
