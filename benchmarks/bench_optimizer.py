@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import hashlib
 import json
 import os
 import subprocess
@@ -208,11 +209,20 @@ def closed_loop(s, repeats: int, paths=tuple(PATHS)) -> dict[str, tuple[float, f
         for name in paths:
             with code_path(name):
                 t = time.process_time()
-                summary = run_inproc(s).summary()
+                rec = run_inproc(s)
                 cpu[name] = max(cpu[name], s.duration_s / (time.process_time() - t))
+            summary = rec.summary()
             wall[name] = max(wall[name], summary["real_time_factor"])
-            final[name] = summary["final_cost"]
-    return {k: (wall[k], cpu[k], final[k]) for k in paths}
+            final[name] = summary["final_cost"], digest(rec)
+    return {k: (wall[k], cpu[k], *final[k]) for k in paths}
+
+
+def digest(rec) -> str:
+    """SHA-256 of a run's trajectory, inputs and costs: equal digests mean bit-for-bit equal runs."""
+    h = hashlib.sha256()
+    for a in (rec.poses, rec.inputs, rec.costs):
+        h.update(np.ascontiguousarray(a, dtype=float).tobytes())
+    return h.hexdigest()
 
 
 def scenarios():
@@ -265,13 +275,13 @@ def main() -> None:
     base = baseline_loops(BASELINE, args.repeats)
     for label, s, bar in scenarios():
         res = closed_loop(s, args.repeats)
-        (new, new_cpu, cost_new), (old, old_cpu, cost_old) = res["new"], res["old"]
-        b_wall, b_cpu, b_cost = base[label]
+        (new, new_cpu, cost_new, run_new), (old, old_cpu, cost_old, _) = res["new"], res["old"]
+        b_wall, b_cpu, b_cost, run_base = base[label]
         print(f"  {label}: new {new:7.1f}x, old {old:7.1f}x, {BASELINE} {b_wall:7.1f}x real time "
               f"({new / old:.2f}x, {new / b_wall:.2f}x); on CPU time new {new_cpu:7.1f}x, old {old_cpu:7.1f}x, "
               f"{BASELINE} {b_cpu:7.1f}x ({new_cpu / old_cpu:.2f}x, {new_cpu / b_cpu:.2f}x)   "
               f"standard ≥ {bar}x: {verdict(new >= bar)}   final cost new {cost_new:.3g}, old {cost_old:.3g}, "
-              f"{BASELINE} {b_cost:.3g}")
+              f"{BASELINE} {b_cost:.3g}; run bit for bit equal to {BASELINE}'s: {run_new == run_base}")
 
 
 if __name__ == "__main__":
