@@ -37,6 +37,9 @@ MAX_AHEAD = 2
 #: a decoded candidate may exceed the input box by this share of its width before it is refused
 BOUNDS_SLACK = 0.5
 
+#: np.any without its Python wrappers (a few µs per received sample)
+_any = np.logical_or.reduce
+
 REASONS = ("malformed", "unknown_sender", "implausible_step", "replay", "codec", "length", "non_finite",
            "out_of_bounds", "conflict")
 
@@ -47,8 +50,9 @@ class Gate:
     def __init__(self, i: int, n: int, codec: Codec, lower: np.ndarray, upper: np.ndarray, iterations: int):
         self.i, self.n, self.codec, self.iterations = i, n, codec, iterations
         width = np.asarray(upper, dtype=float) - np.asarray(lower, dtype=float)
-        self._lo = np.asarray(lower, dtype=float) - BOUNDS_SLACK * width
-        self._hi = np.asarray(upper, dtype=float) + BOUNDS_SLACK * width
+        shape = (codec.horizon, 2)  # a decoded candidate's: comparing without broadcasting is 4x faster
+        self._lo = np.broadcast_to(np.asarray(lower, dtype=float) - BOUNDS_SLACK * width, shape).copy()
+        self._hi = np.broadcast_to(np.asarray(upper, dtype=float) + BOUNDS_SLACK * width, shape).copy()
         self.decoded: dict[tuple[int, int, int], tuple[bytes, np.ndarray]] = {}
         self.rejected: Counter = Counter()
         self.duplicates = 0
@@ -86,7 +90,7 @@ class Gate:
             u = self.codec.unpack(m.codec, m.model, m.code)
         except CodecError as err:
             return _codec_reason(err)
-        if np.any(u < self._lo) or np.any(u > self._hi):
+        if _any(u < self._lo, None) or _any(u > self._hi, None):
             return "out_of_bounds"
         self.decoded[key] = (m.code, u)
         return None

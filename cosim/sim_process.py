@@ -206,7 +206,7 @@ class Simulator:
             return "unknown_robot"
         if m.k > k:
             return "implausible_step"
-        if not (np.isfinite(m.v) and np.isfinite(m.omega)):
+        if not (math.isfinite(m.v) and math.isfinite(m.omega)):
             return "non_finite"
         if self.input_bounds is not None:
             lo, hi = self.input_bounds
