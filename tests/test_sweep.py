@@ -162,11 +162,13 @@ def test_codec_pick_names_the_smallest_message_whose_runs_all_meet_the_target():
 
 
 def test_codec_pick_reads_a_real_sweep(tmp_path, capsys):
-    """The plain autoencoder maps u = 0 to D(E(0)) != 0, which holds the paper example's cost near 1e-11
-    (configs/models/README.md), while full communication converges to rounding: with the target between
-    them the pick is the 320-byte full message, with a target above both the 20-byte code."""
+    """A plain autoencoder maps u = 0 to D(E(0)) != 0, which holds the cost above rounding (the codec
+    table's 30-epoch code-3 model: near 1e-8, results/codec_table/table.md), while full communication
+    converges to rounding: with the target between them the pick is the 320-byte full message, with a
+    target above both the 6-byte code."""
+    model = Path(__file__).parents[1] / "results/codec_table/models/autoencoder_paper_c3.json"
     grid = {"codec": {"FC": {"codec.name": "identity"},
-                      "AE": {"codec.name": "autoencoder", "codec.model": "autoencoder_paper", "codec.dtype": "float16"}}}
+                      "AE": {"codec.name": "autoencoder", "codec.model": str(model), "codec.dtype": "float16"}}}
     spec = SweepSpec(name="t", base="paper_example_n2", grid=grid,
                      set=["duration_s=40", "plant={model: exact_unicycle}", "policy.name=no-wait"])
     res = sweep_run.run_sweep(spec, points(spec, Path("paper_example_n2")), tmp_path / "s", workers=2)
@@ -177,7 +179,7 @@ def test_codec_pick_reads_a_real_sweep(tmp_path, capsys):
     assert dmpc(argv + ["--target", str(float(np.sqrt(fc * ae))), "--md", str(md)]) == 0
     assert "identity, 40 values x float64 = 320 B" in md.read_text()
     assert dmpc(argv + ["--target", str(2 * ae)]) == 0
-    assert "autoencoder (autoencoder_paper.json), 10 values x float16 = 20 B" in capsys.readouterr().out
+    assert "autoencoder (autoencoder_paper_c3.json), 3 values x float16 = 6 B" in capsys.readouterr().out
 
 
 def test_a_cached_row_is_the_json_of_its_run(tmp_path):
