@@ -118,10 +118,11 @@ def test_a_flood_of_bad_samples_from_a_stranger_leaves_the_result_unchanged(tmp_
     assert sm["integrity"]["conflicts"] == 0
     # the recorder keeps the stranger's samples apart from the run's
     rec = sm["recorder"]
-    # (what the stranger sent after the run's STOP is not recorded: most of the 10,000)
+    # (what the stranger sent after the run's STOP is not recorded: how much of the 10,000 lands before
+    # it is a race between the flood and the run, so only the bounds are certain)
     foreign = pd.read_parquet(out / "samples_foreign_candidate.parquet")
     foreign_inputs = pd.read_parquet(out / "samples_foreign_input.parquet")
-    assert rec["complete_capture"] and rec["foreign_samples"] == len(foreign) + len(foreign_inputs) > 5000
+    assert rec["complete_capture"] and 0 < rec["foreign_samples"] == len(foreign) + len(foreign_inputs) <= 10_000
     assert foreign["writer"].nunique() == foreign_inputs["writer"].nunique() == 1  # the stranger's two writers
     assert (foreign_inputs["v"] == 40.0).all()  # every forged input, and only those
     own = pd.read_parquet(out / "samples_candidate.parquet")
