@@ -1,10 +1,11 @@
 """What the cyclonedds 0.10.2 binding lacks or does differently, made to look like 11.x for :mod:`netem.dds`.
 
 The binding built from source against Debian's Cyclone 0.10.2 (the secure build and the
-Raspberry Pi build, docs/deploy-pi.md) has no ``DataWriter.get_publication_matched_status``
-nor ``DataReader.get_subscription_matched_status`` (both came with 11.x). They are thin
-calls of the C API's ``dds_get_publication_matched_status`` /
-``dds_get_subscription_matched_status``, added here to the classes when missing. Its raw
+Raspberry Pi build, docs/deploy-pi.md) has no ``DataWriter.get_publication_matched_status``,
+``DataReader.get_subscription_matched_status`` nor ``DataReader.get_liveliness_changed_status``
+(they came with 11.x). They are thin calls of the C API's ``dds_get_publication_matched_status``
+/ ``dds_get_subscription_matched_status`` / ``dds_get_liveliness_changed_status``, added here to
+the classes when missing. Its raw
 ``_clayer.ddspy_take(reader, n)`` has no state mask (it takes every sample, which is the
 mask :mod:`netem.dds` passes); it is wrapped to take (and ignore) the mask of 11.x's
 ``ddspy_take(reader, mask, n)``. Import this before ``cyclonedds._clayer`` is imported from
@@ -51,3 +52,6 @@ if V010:
                                                         dds_c_t.publication_matched_status)
     DataReader.get_subscription_matched_status = _getter("dds_get_subscription_matched_status",
                                                          dds_c_t.subscription_matched_status)
+if not hasattr(DataReader, "get_liveliness_changed_status"):
+    DataReader.get_liveliness_changed_status = _getter("dds_get_liveliness_changed_status",
+                                                       dds_c_t.liveliness_changed_status)
