@@ -83,7 +83,10 @@ def test_a_killed_recorder_loses_nothing_it_had_and_the_formation_goes_on(tmp_pa
     try:
         domain, run_id = launched_run(proc.pid, 60.0)
         assert wait_progress(domain, run_id, steps=120, timeout_s=60.0) >= 120
-        time.sleep(1.5)  # a part file written after step 120
+        # the recorder may lag the run (reliable repair of what it missed): kill it once it has written a
+        # part file with poses, and remember what was on disk then (parts are whole: written, then renamed)
+        parts = _pose_parts(tmp_path, timeout_s=60.0)
+        had = pd.concat([pd.read_parquet(p) for p in parts])
         os.kill(_recorder_of(proc.pid), signal.SIGKILL)
         text, _ = proc.communicate(timeout=300)
     finally:
@@ -93,4 +96,19 @@ def test_a_killed_recorder_loses_nothing_it_had_and_the_formation_goes_on(tmp_pa
     assert sm["steps"] == 480 and sm["final_cost"] <= 1e-10, text  # the formation went on to the end
     assert sm["recorder"]["complete_capture"] is False and "recorder" in sm["recorder"]["error"]
     poses = pd.read_parquet(out / "samples_pose.parquet")  # joined from the part files it left
-    assert poses["k"].max() >= 120 and len(poses) < 2 * 481
+    assert len(had) <= len(poses) < 2 * 481
+    assert set(zip(had["k"], had["robot"])) <= set(zip(poses["k"], poses["robot"]))  # nothing it had is lost
+    # ... and what it kept is the run's: every recorded pose is the trajectory's pose at that step
+    traj = pd.read_parquet(out / "trajectory.parquet").rename(columns={"step": "k"}).set_index(["k", "robot"])
+    got = poses.set_index(["k", "robot"])[["x", "y", "theta"]]
+    assert (got.to_numpy() == traj.loc[got.index, ["x", "y", "theta"]].to_numpy()).all()
+
+
+def _pose_parts(root: Path, timeout_s: float) -> list[Path]:
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        parts = sorted(root.glob(".dmpc-dds-*/samples/samples_pose.part-*.parquet"))
+        if parts:
+            return parts
+        time.sleep(0.05)
+    raise AssertionError("the recorder wrote no part file")
