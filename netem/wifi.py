@@ -141,8 +141,12 @@ class Phy:
         return ht_us(nbytes, rate_mbps, self.s.short_gi)
 
     def ack_rate(self) -> float:
-        """The control-response rate of an ACK to a data frame at the data rate (10.6.6.5.2)."""
+        """The control-response rate of an ACK to a data frame at the data rate (10.6.6.5.2): the highest rate
+        of the BSSBasicRateSet (here the one basic rate) not above the data rate, else the highest mandatory
+        rate not above it."""
         r = self.s.data_rate_mbps
+        if self.s.basic_rate_mbps <= r:
+            return self.s.basic_rate_mbps
         mandatory = DSSS_MANDATORY if self.s.standard == "b" else OFDM_MANDATORY
         return max((m for m in mandatory if m <= r), default=mandatory[0])
 
@@ -285,7 +289,11 @@ class WifiChannel:
         self.since: Optional[float] = None  # when the first frame started
         self.busy: dict[str, float] = {n: -math.inf for n in names}  # when each station's last frame ends
         self._starts: dict[str, deque] = {n: deque() for n in names}
+        self.backoff: dict[str, float] = {n: -math.inf for n in names}  # when each one's post-backoff is over
+        self.load = params.background_load
         self.stretch = 1.0 / (1.0 - params.background_load)
+        self._ifs_s, self._slot_s = self.phy.ifs_us * 1e-6, self.phy.slot_us * 1e-6
+        self._cw1 = self._wait_slots = self.phy.cwmin + 1  # a backoff is U{0..CWmin} slots (10.3.4.3)
         self._weights = self._background_weights()
         self._fixed: dict[tuple[int, int, bool], Contention] = {}
         self._tables: dict[tuple[int, bool], tuple] = {}
@@ -322,10 +330,11 @@ class WifiChannel:
                                                     self.s.retry_limit, self.s.frame_error_rate)
         return c
 
-    def table(self, ip_bytes: int, group: bool) -> tuple[list[float], list[float], float, list[float]]:
+    def table(self, ip_bytes: int, group: bool) -> tuple[list[float], list[float], float, list[float], float]:
         """By the number of other foreground stations contending: the collision probability and the channel
         time per attempt (s); the time from the end of DATA to the end of the exchange (s); by contenders
-        again, the probability that an attempt gets through (no collision, no error)."""
+        again, the probability that an attempt gets through (no collision, no error); the time a lone station's
+        exchange takes once it has access (DATA + SIFS + ACK, s)."""
         key = (ip_bytes, group)
         tab = self._tables.get(key)
         if tab is not None:
@@ -344,80 +353,57 @@ class WifiChannel:
             times.append(a * self.stretch * 1e-6)
         tail = 0.0 if group else (SIFS_US + phy.ack_us()) * 1e-6
         first_ok = [(1.0 - p) * (1.0 - self.s.frame_error_rate) for p in probs]
-        tab = self._tables[key] = (probs, times, tail, first_ok)
+        lone = phy.data_us(ip_bytes, group) * 1e-6 + tail
+        tab = self._tables[key] = (probs, times, tail, first_ok, lone)
         return tab
 
     # -- one frame ---------------------------------------------------------------------------------------
-    def _queue_full(self, t: float, src: str) -> bool:
-        """Whether ``queue_packets`` frames of ``src`` wait (not started) at t; forgets the started ones."""
+    def _prune(self, t: float, src: str) -> Optional[deque]:
+        """The start times of ``src``'s frames not yet started at t (None without a queue limit)."""
+        if self.queue_packets is None:
+            return None
         starts = self._starts[src]
         while starts and starts[0] <= t:
             starts.popleft()
-        return len(starts) >= self.queue_packets
+        return starts
 
-    def _frame(self, t: float, src: str, ip_bytes: int, group: bool) -> tuple[Optional[float], float]:
-        """Serve one DATA frame of ``src`` offered at t: (end of its successful DATA or None, the end of its
-        exchange, ACK included). A group-addressed frame is never retried: None means it collided."""
-        st = self.stats
-        if self.queue_packets is not None and self._queue_full(t, src):
-            st.queue_dropped += 1
-            return None, t
-        free = self.free
-        start = t if t > free else free
-        if self.since is None:
-            self.since = start
-        busy = self.busy
-        others = 0  # stations with a frame not yet through when this one is offered: its contenders
-        if free > t:  # (on an idle medium nobody has one)
+    def _frames(self, t: float, src: str, ip_bytes: int, group: bool, n: int = 1,
+                relay: bool = False) -> tuple[list[Optional[float]], float]:
+        """Serve ``n`` DATA frames of ``src`` offered at t, back to back: the end of each successful DATA (None:
+        lost; a group-addressed frame is never retried, None means it collided) and the end of the last exchange.
+
+        Contenders are the other stations with a frame not yet through at t. Without any (and no background
+        frame on the air, probability ``background_load``) the station is alone: a frame that finds the medium
+        idle for AIFS/DIFS with no backoff pending goes at once (10.3.4.2, 10.22.2.2); one that finds it busy
+        (``relay``: the AP forwards a frame it is still acknowledging) draws a backoff of U{0..CWmin} slots
+        after the IFS (10.3.4.3); after each of its own exchanges the station draws such a backoff (post-backoff,
+        10.3.4.3), which the next frame waits out. With contenders every attempt is charged Bianchi's channel
+        time per attempt (:meth:`table`)."""
+        st, busy, free = self.stats, self.busy, self.free
+        others = 0
+        if free > t:  # on an idle medium nobody has a frame
             for name, until in busy.items():
                 if until > t and name != src:
                     others += 1
-        tab = self._tables.get((ip_bytes, group)) or self.table(ip_bytes, group)
-        u = self.rng.random()
-        if group:
-            attempts, ok = 1, u >= tab[0][others]
-            if not ok:
-                st.collisions += 1
-        elif u < tab[3][others]:  # the first attempt went through (the common case: no logarithm)
-            attempts, ok = 1, True
-        else:
-            fails = _failures(1.0 - tab[3][others], u)
-            ok = fails <= self._retries
-            attempts = fails + 1 if ok else self._retries + 1
-            st.retries += attempts - 1
-            if not ok:
-                st.failed += 1
-        end = start + attempts * tab[1][others]
-        if self.queue_packets is not None and start > t:
-            self._starts[src].append(start)
-        self.free = busy[src] = end
-        st.frames += 1
-        st.attempts += attempts
-        st.airtime_s += end - start
-        return (end - tab[2] if ok else None), end
-
-    def _copies(self, t: float, src: str, ip_bytes: int, n: int) -> list[Optional[float]]:
-        """``n`` unicast frames of ``src`` offered at t, back to back: :meth:`_frame` n times (they see the same
-        contenders: the sender's own frames do not count), without its per-call overhead."""
-        first, end = self._frame(t, src, ip_bytes, False)
-        out = [first]
-        if n == 1:
-            return out
-        others = sum(1 for name, until in self.busy.items() if until > t and name != src)
-        probs, times, tail, first_ok = self._tables[(ip_bytes, False)]
-        a, ok1, rng, st, retries = times[others], first_ok[others], self.rng, self.stats, self._retries
-        limit = self.queue_packets
-        starts = self._starts[src] if limit is not None else None
-        for _ in range(n - 1):
-            if starts is not None:
-                if len(starts) >= limit:  # (pruned to time t by the first copy's _frame)
-                    st.queue_dropped += 1
-                    out.append(None)
-                    continue
-                if end > t:
-                    starts.append(end)
+        probs, times, tail, first_ok, lone_s = self._tables.get((ip_bytes, group)) or self.table(ip_bytes, group)
+        rng, retries, a, ok1 = self.rng, self._retries, times[others], first_ok[others]
+        lone = others == 0 and (self.load == 0.0 or rng.random() >= self.load)
+        ifs, wait, back = self._ifs_s, self._wait_slots, self.backoff[src]
+        if lone and (free > t or relay) and back < free + ifs:
+            back = free + (ifs + int(rng.random() * self._cw1) * self._slot_s) * self.stretch
+        starts, out = self._prune(t, src), []
+        if self.since is None:
+            self.since = max(t, free)
+        for _ in range(n):
+            if starts is not None and len(starts) >= self.queue_packets:
+                st.queue_dropped += 1
+                out.append(None)
+                continue
             u = rng.random()
-            if u < ok1:
+            if group:
+                attempts, ok = 1, u >= probs[others]
+                st.collisions += not ok
+            elif u < ok1:  # the first attempt went through (the common case: no logarithm)
                 attempts, ok = 1, True
             else:
                 fails = _failures(1.0 - ok1, u)
@@ -425,18 +411,28 @@ class WifiChannel:
                 attempts = fails + 1 if ok else retries + 1
                 st.retries += attempts - 1
                 st.failed += not ok
-            start, end = end, end + attempts * a
+            if lone:
+                start = max(t, free + ifs, back)
+                end = start + lone_s + (attempts - 1) * a
+            else:
+                start = t if t > free else free
+                end = start + attempts * a
+            if starts is not None and start > t:
+                starts.append(start)
+            back = end + (ifs + int(rng.random() * wait) * self._slot_s) * self.stretch
             out.append(end - tail if ok else None)
             st.frames += 1
             st.attempts += attempts
             st.airtime_s += end - start
-        self.free = self.busy[src] = end
-        return out
+            free = end
+        self.free = busy[src] = free
+        self.backoff[src] = back
+        return out, free
 
-    def _group(self, t: float, src: str, ip_bytes: int, dsts: list[str]) -> list[Optional[float]]:
+    def _group(self, t: float, src: str, ip_bytes: int, dsts: list[str], relay: bool = False) -> list[Optional[float]]:
         """One group-addressed frame from ``src``: every receiver hears it unless it collided, each one
         losing it to noise with the frame error rate."""
-        arrival, _ = self._frame(t, src, ip_bytes, True)
+        (arrival,), _ = self._frames(t, src, ip_bytes, True, relay=relay)
         if arrival is None:
             return [None] * len(dsts)
         fer = self.s.frame_error_rate
@@ -460,15 +456,16 @@ class WifiChannel:
         if not self.infra:
             if multicast:
                 return self._group(t, src, payload_bytes, dsts)
-            return self._copies(t, src, payload_bytes, len(dsts))
-        # the AP relays a frame once its uplink exchange (ACK included) is over
+            return self._frames(t, src, payload_bytes, False, len(dsts))[0]
+        # the AP relays a frame once its uplink exchange (ACK included) is over, with a backoff: it got the frame
+        # while the medium was busy with its own ACK
         if multicast:
-            up, done = self._frame(t, src, payload_bytes, False)
+            (up,), done = self._frames(t, src, payload_bytes, False)
             if up is None:
                 return [None] * len(dsts)
-            return self._group(done, self.AP, payload_bytes, dsts)
+            return self._group(done, self.AP, payload_bytes, dsts, relay=True)
         out = []
         for _ in dsts:
-            up, done = self._frame(t, src, payload_bytes, False)
-            out.append(None if up is None else self._frame(done, self.AP, payload_bytes, False)[0])
+            (up,), done = self._frames(t, src, payload_bytes, False)
+            out.append(None if up is None else self._frames(done, self.AP, payload_bytes, False, relay=True)[0][0])
         return out

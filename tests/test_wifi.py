@@ -44,24 +44,25 @@ def test_airtime_of_a_unicast_frame_at_54_mbits_is_the_hand_calculation():
     #   MPDU = MAC header 24 + LLC/SNAP 8 + 100 + FCS 4 = 136 B
     #   PSDU bits = 16 SERVICE + 8·136 + 6 tail = 1110; N_DBPS(54) = 216 -> ceil(5.14) = 6 symbols
     #   DATA = 16 preamble + 4 SIGNAL + 6·4 + 6 signal extension = 50 µs
-    #   ACK: 14 B at 24 Mbit/s (highest mandatory rate <= 54): ceil((16 + 112 + 6) / 96) = 2 symbols
-    #        -> 20 + 8 + 6 = 34 µs
+    #   ACK: 14 B at the basic rate 6 Mbit/s (the highest BSSBasicRateSet rate <= 54, 10.6.6.5.2):
+    #        ceil((16 + 112 + 6) / 24) = 6 symbols -> 20 + 24 + 6 = 50 µs
     #   DIFS = SIFS 10 + 2 · slot 9 = 28 µs; mean backoff CWmin/2 · slot = 7.5 · 9 = 67.5 µs
-    #   total = 28 + 67.5 + 50 + 10 + 34 = 189.5 µs; the datagram is received 44 µs (SIFS + ACK) earlier
+    #   mean exchange after a backoff = 28 + 67.5 + 50 + 10 + 50 = 205.5 µs; a frame that finds the medium
+    #   idle (no backoff pending) goes at once (10.3.4.2): it is received at the end of its DATA, 50 µs
     phy = Phy(G54)
     assert phy.data_us(100, group=False) == 50.0
-    assert phy.ack_us() == 34.0
-    assert phy.mean_airtime_us(100, group=False) == 189.5
+    assert phy.ack_us() == 50.0
+    assert phy.mean_airtime_us(100, group=False) == 205.5
     ch = WifiChannel(G54, STATIONS, seed=1)
-    assert ch.transmit(1.0, "a", 100, ["b"], multicast=False)[0] == pytest.approx(1.0 + 145.5e-6, abs=1e-12)
+    assert ch.transmit(1.0, "a", 100, ["b"], multicast=False)[0] == pytest.approx(1.0 + 50e-6, abs=1e-12)
 
 
 def test_airtime_of_dsss_and_ht_frames_is_the_hand_calculation():
     # 802.11b 11 Mbit/s, long preamble: DATA = 192 + ceil(8·136 / 11) = 192 + 99 = 291 µs;
-    # ACK at 11 Mbit/s: 192 + ceil(112 / 11) = 203 µs; DIFS = 10 + 2·20 = 50; backoff 31/2 · 20 = 310
+    # ACK at the basic rate 1 Mbit/s (10.6.6.5.2): 192 + 112 = 304 µs; DIFS = 10 + 2·20 = 50; backoff 31/2 · 20 = 310
     b11 = Phy(WifiMedium(standard="b", data_rate_mbps=11.0, basic_rate_mbps=1.0, qos=False))
     assert b11.data_us(100, group=False) == 291.0
-    assert b11.mean_airtime_us(100, group=False) == 50 + 310 + 291 + 10 + 203
+    assert b11.mean_airtime_us(100, group=False) == 50 + 310 + 291 + 10 + 304
     # group frame at 1 Mbit/s: 192 + 8·136 = 1280 µs, no ACK
     assert b11.mean_airtime_us(100, group=True) == 50 + 310 + 1280
     # 802.11n MCS 7 (65 Mbit/s, N_DBPS 260), QoS header 26: MPDU 138 B, bits 22 + 1104 = 1126 -> 5 symbols;
@@ -128,8 +129,9 @@ def crowded(**kw) -> WifiMedium:
 def test_multicast_goes_at_the_basic_rate_once_with_no_retry():
     ch = WifiChannel(G54, STATIONS, seed=3)
     (lat,) = {x for row in spaced(ch, 50, multicast=True) for x in row}  # one arrival for all
-    # 6 Mbit/s, 136 B: ceil(1110 / 24) = 47 symbols -> 20 + 188 + 6 = 214 µs; + DIFS 28 + backoff 67.5, no ACK
-    assert lat == pytest.approx(309.5e-6, abs=1e-12)
+    # 6 Mbit/s, 136 B: ceil(1110 / 24) = 47 symbols -> 20 + 188 + 6 = 214 µs, no ACK; on an idle medium with
+    # no backoff pending it goes at once (10.3.4.2)
+    assert lat == pytest.approx(214e-6, abs=1e-12)
     ch = WifiChannel(crowded(), STATIONS, seed=3)
     rows = spaced(ch, 4000, multicast=True)
     lost = sum(row[0] is None for row in rows)
@@ -155,9 +157,12 @@ def test_background_load_raises_latency_by_the_airtime_it_takes():
     busy = WifiChannel(G54.model_copy(update={"background_stations": 10, "background_load": 0.5}), STATIONS, 5)
     q = [row[0] for row in spaced(quiet, 500, multicast=False)]
     b = [row[0] for row in spaced(busy, 500, multicast=False) if row[0] is not None]
-    mean_b = sum(b) / len(b)
-    # the foreground gets the half of the airtime left: at least twice the quiet latency, less than 3x
-    assert 2.0 * q[0] <= mean_b < 3.0 * q[0]
+    # a frame finds a background frame on the air with the probability load (Poisson arrivals see time
+    # averages): then it backs off and waits, else it goes at once with the quiet latency (DATA alone, 50 µs)
+    assert q[0] == pytest.approx(50e-6, abs=1e-12)
+    at_once = sum(x == pytest.approx(q[0], abs=1e-12) for x in b)
+    assert binomial_ok(at_once, len(b), 0.5)
+    assert all(x >= q[0] + busy.phy.ifs_us * 1e-6 for x in b if x != pytest.approx(q[0], abs=1e-12))
 
 
 def test_infrastructure_multicast_takes_an_uplink_and_a_downlink():
@@ -166,8 +171,11 @@ def test_infrastructure_multicast_takes_an_uplink_and_a_downlink():
     (t_adhoc,) = set(spaced(adhoc, 1, multicast=True)[0])
     (t_infra,) = set(spaced(infra, 1, multicast=True)[0])
     phy = infra.phy
-    # station -> AP (unicast exchange with its ACK) and then AP -> all (group frame), back to back
-    assert t_infra == pytest.approx(phy.mean_airtime_us(100, False) * 1e-6 + t_adhoc, abs=1e-12)
+    # station -> AP (unicast DATA + SIFS + ACK, at once on the idle medium), then AP -> all: the AP got the
+    # frame while the medium was busy (its own ACK), so it backs off DIFS + U{0..15} slots (10.3.4.3)
+    up_us = phy.data_us(100, False) + 10.0 + phy.ack_us()
+    wait_slots = (t_infra * 1e6 - up_us - t_adhoc * 1e6 - phy.ifs_us) / phy.slot_us
+    assert 0 <= round(wait_slots) <= 15 and wait_slots == pytest.approx(round(wait_slots), abs=1e-6)
     assert t_infra >= 2.0 * t_adhoc  # at equal rates the relayed multicast takes twice the airtime and more
     assert infra.stats.frames == 2 and "ap" in infra.stations
 
