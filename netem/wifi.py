@@ -117,7 +117,10 @@ class Phy:
 
     @property
     def slot_us(self) -> float:
-        return SLOT_LONG_US if self.s.standard == "b" or not self.s.short_slot else SLOT_SHORT_US
+        """The short slot needs a BSS that announces it: an AP whose stations all support it; a STA in an IBSS
+        (ad hoc) sets the Short Slot Time subfield to 0 and uses the long slot (9.4.1.4 of 802.11-2016)."""
+        long = self.s.standard == "b" or not self.s.short_slot or self.s.mode == "adhoc"
+        return SLOT_LONG_US if long else SLOT_SHORT_US
 
     @property
     def cwmin(self) -> int:

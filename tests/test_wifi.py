@@ -46,13 +46,15 @@ def test_airtime_of_a_unicast_frame_at_54_mbits_is_the_hand_calculation():
     #   DATA = 16 preamble + 4 SIGNAL + 6·4 + 6 signal extension = 50 µs
     #   ACK: 14 B at the basic rate 6 Mbit/s (the highest BSSBasicRateSet rate <= 54, 10.6.6.5.2):
     #        ceil((16 + 112 + 6) / 24) = 6 symbols -> 20 + 24 + 6 = 50 µs
-    #   DIFS = SIFS 10 + 2 · slot 9 = 28 µs; mean backoff CWmin/2 · slot = 7.5 · 9 = 67.5 µs
-    #   mean exchange after a backoff = 28 + 67.5 + 50 + 10 + 50 = 205.5 µs; a frame that finds the medium
+    #   ad hoc (IBSS): the long slot 20 µs (9.4.1.4 of 802.11-2016); DIFS = SIFS 10 + 2 · 20 = 50 µs;
+    #   mean backoff CWmin/2 · slot = 7.5 · 20 = 150 µs
+    #   mean exchange after a backoff = 50 + 150 + 50 + 10 + 50 = 310 µs; a frame that finds the medium
     #   idle (no backoff pending) goes at once (10.3.4.2): it is received at the end of its DATA, 50 µs
     phy = Phy(G54)
     assert phy.data_us(100, group=False) == 50.0
     assert phy.ack_us() == 50.0
-    assert phy.mean_airtime_us(100, group=False) == 205.5
+    assert phy.mean_airtime_us(100, group=False) == 310.0
+    assert Phy(G54.model_copy(update={"mode": "infrastructure"})).slot_us == 9.0  # the AP announces the short slot
     ch = WifiChannel(G54, STATIONS, seed=1)
     assert ch.transmit(1.0, "a", 100, ["b"], multicast=False)[0] == pytest.approx(1.0 + 50e-6, abs=1e-12)
 
@@ -66,10 +68,12 @@ def test_airtime_of_dsss_and_ht_frames_is_the_hand_calculation():
     # group frame at 1 Mbit/s: 192 + 8·136 = 1280 µs, no ACK
     assert b11.mean_airtime_us(100, group=True) == 50 + 310 + 1280
     # 802.11n MCS 7 (65 Mbit/s, N_DBPS 260), QoS header 26: MPDU 138 B, bits 22 + 1104 = 1126 -> 5 symbols;
-    # HT-mixed preamble 36 µs + 20 + signal extension 6 = 62 µs; AIFS[BE] = 10 + 3·9 = 37 µs
-    n65 = Phy(WifiMedium(standard="n", data_rate_mbps=65.0, basic_rate_mbps=6.0))
+    # HT-mixed preamble 36 µs + 20 + signal extension 6 = 62 µs; AIFS[BE] = 10 + 3·9 = 37 µs in a BSS with
+    # the short slot, 10 + 3·20 = 70 µs ad hoc
+    n65 = Phy(WifiMedium(standard="n", data_rate_mbps=65.0, basic_rate_mbps=6.0, mode="infrastructure"))
     assert n65.data_us(100, group=False) == 62.0
     assert n65.ifs_us == 37.0
+    assert Phy(n65.s.model_copy(update={"mode": "adhoc"})).ifs_us == 70.0
 
 
 # -- saturation: the model's throughput against a Monte-Carlo DCF ------------------------------------------
