@@ -293,8 +293,9 @@ class WifiChannel:
         self.busy: dict[str, float] = {n: -math.inf for n in names}  # when each station's last frame ends
         self._starts: dict[str, deque] = {n: deque() for n in names}
         self.backoff: dict[str, float] = {n: -math.inf for n in names}  # when each one's post-backoff is over
-        self.load = params.background_load
-        self.stretch = 1.0 / (1.0 - params.background_load)
+        self.load = self._background_busy()
+        self.stretch = 1.0 / (1.0 - self.load)
+        self._aligned = params.qos or params.standard == "n"  # EDCA: 10.22.2.4 (HT STAs are QoS STAs, 10.2)
         self._ifs_s, self._slot_s = self.phy.ifs_us * 1e-6, self.phy.slot_us * 1e-6
         self._cw1 = self._wait_slots = self.phy.cwmin + 1  # a backoff is U{0..CWmin} slots (10.3.4.3)
         self._weights = self._background_weights()
@@ -324,6 +325,14 @@ class WifiChannel:
             if cum > 1.0 - 1e-12:
                 break
         return out
+
+    def _background_busy(self) -> float:
+        """The share of time a background frame is on the air. ``background_load`` counts each background frame
+        with a lone station's mean exchange, IFS and mean backoff included (:meth:`Phy.mean_airtime_us`, as
+        netem/ns3_backend.py sizes its Poisson sources); the medium is busy only for DATA + SIFS + ACK of it."""
+        phy, nbytes = self.phy, self.s.background_frame_bytes
+        self._bg_busy_s = (phy.data_us(nbytes, False) + SIFS_US + phy.ack_us()) * 1e-6
+        return self.s.background_load * self._bg_busy_s * 1e6 / phy.mean_airtime_us(nbytes, False)
 
     def _contention(self, n: int, k: int, group: bool) -> Contention:
         key = (n, k, group)
@@ -370,17 +379,17 @@ class WifiChannel:
             starts.popleft()
         return starts
 
-    def _frames(self, t: float, src: str, ip_bytes: int, group: bool, n: int = 1,
-                relay: bool = False) -> tuple[list[Optional[float]], float]:
+    def _frames(self, t: float, src: str, ip_bytes: int, group: bool, n: int = 1) -> tuple[list[Optional[float]], float]:
         """Serve ``n`` DATA frames of ``src`` offered at t, back to back: the end of each successful DATA (None:
         lost; a group-addressed frame is never retried, None means it collided) and the end of the last exchange.
 
-        Contenders are the other stations with a frame not yet through at t. Without any (and no background
-        frame on the air, probability ``background_load``) the station is alone: a frame that finds the medium
-        idle for AIFS/DIFS with no backoff pending goes at once (10.3.4.2, 10.22.2.2); one that finds it busy
-        (``relay``: the AP forwards a frame it is still acknowledging) draws a backoff of U{0..CWmin} slots
-        after the IFS (10.3.4.3); after each of its own exchanges the station draws such a backoff (post-backoff,
-        10.3.4.3), which the next frame waits out. With contenders every attempt is charged Bianchi's channel
+        Contenders are the other stations with a frame not yet through at t. Without any the station is alone:
+        a frame that finds the medium idle with no backoff pending goes once the medium has been idle for
+        AIFS/DIFS (10.3.4.2, 10.22.2.2 a), with EDCA at the next slot boundary (10.22.2.4); one that finds a
+        background frame on the air (probability :meth:`_background_busy`, the residual of that frame uniform)
+        draws a backoff of U{0..CWmin} slots after the IFS (10.3.4.3); after each of its own exchanges the
+        station draws such a backoff (post-backoff, 10.3.4.3), which the next frame waits out; background frames
+        freeze a backoff for their share of the time. With contenders every attempt is charged Bianchi's channel
         time per attempt (:meth:`table`)."""
         st, busy, free = self.stats, self.busy, self.free
         others = 0
@@ -390,10 +399,12 @@ class WifiChannel:
                     others += 1
         probs, times, tail, first_ok, lone_s = self._tables.get((ip_bytes, group)) or self.table(ip_bytes, group)
         rng, retries, a, ok1 = self.rng, self._retries, times[others], first_ok[others]
-        lone = others == 0 and (self.load == 0.0 or rng.random() >= self.load)
+        lone = others == 0
         ifs, wait, back = self._ifs_s, self._wait_slots, self.backoff[src]
-        if lone and (free > t or relay) and back < free + ifs:
-            back = free + (ifs + int(rng.random() * self._cw1) * self._slot_s) * self.stretch
+        if lone and self.load > 0.0:
+            u = rng.random()
+            if u < self.load and back < t:  # a background frame on the air: its residual, then a backoff
+                back = t + u / self.load * self._bg_busy_s + (ifs + int(rng.random() * wait) * self._slot_s) * self.stretch
         starts, out = self._prune(t, src), []
         if self.since is None:
             self.since = max(t, free)
@@ -416,6 +427,8 @@ class WifiChannel:
                 st.failed += not ok
             if lone:
                 start = max(t, free + ifs, back)
+                if start == t and self._aligned and free > -math.inf:  # the next slot boundary after t
+                    start = free + ifs + math.ceil((t - free - ifs) / self._slot_s - 1e-9) * self._slot_s
                 end = start + lone_s + (attempts - 1) * a
             else:
                 start = t if t > free else free
@@ -432,10 +445,10 @@ class WifiChannel:
         self.backoff[src] = back
         return out, free
 
-    def _group(self, t: float, src: str, ip_bytes: int, dsts: list[str], relay: bool = False) -> list[Optional[float]]:
+    def _group(self, t: float, src: str, ip_bytes: int, dsts: list[str]) -> list[Optional[float]]:
         """One group-addressed frame from ``src``: every receiver hears it unless it collided, each one
         losing it to noise with the frame error rate."""
-        (arrival,), _ = self._frames(t, src, ip_bytes, True, relay=relay)
+        (arrival,), _ = self._frames(t, src, ip_bytes, True)
         if arrival is None:
             return [None] * len(dsts)
         fer = self.s.frame_error_rate
@@ -460,15 +473,15 @@ class WifiChannel:
             if multicast:
                 return self._group(t, src, payload_bytes, dsts)
             return self._frames(t, src, payload_bytes, False, len(dsts))[0]
-        # the AP relays a frame once its uplink exchange (ACK included) is over, with a backoff: it got the frame
-        # while the medium was busy with its own ACK
+        # the AP queues the frame at the end of its DATA, the medium idle to it (its own ACK has not begun and a
+        # frame addressed to it sets no NAV, 10.3.2.4): no backoff (10.22.2.2 a); it goes AIFS after its ACK
         if multicast:
             (up,), done = self._frames(t, src, payload_bytes, False)
             if up is None:
                 return [None] * len(dsts)
-            return self._group(done, self.AP, payload_bytes, dsts, relay=True)
+            return self._group(done, self.AP, payload_bytes, dsts)
         out = []
         for _ in dsts:
             (up,), done = self._frames(t, src, payload_bytes, False)
-            out.append(None if up is None else self._frames(done, self.AP, payload_bytes, False, relay=True)[0][0])
+            out.append(None if up is None else self._frames(done, self.AP, payload_bytes, False)[0][0])
         return out

@@ -161,11 +161,14 @@ def test_background_load_raises_latency_by_the_airtime_it_takes():
     busy = WifiChannel(G54.model_copy(update={"background_stations": 10, "background_load": 0.5}), STATIONS, 5)
     q = [row[0] for row in spaced(quiet, 500, multicast=False)]
     b = [row[0] for row in spaced(busy, 500, multicast=False) if row[0] is not None]
-    # a frame finds a background frame on the air with the probability load (Poisson arrivals see time
-    # averages): then it backs off and waits, else it goes at once with the quiet latency (DATA alone, 50 µs)
+    # the load counts a 1500-B background frame with its mean exchange (as the ns-3 backend sizes its sources):
+    #   DATA 54 Mbit/s: MPDU 1536 B, ceil((22 + 12288) / 216) = 57 symbols -> 20 + 228 + 6 = 254 µs;
+    #   on the air DATA + SIFS + ACK = 254 + 10 + 50 = 314 µs; mean exchange DIFS 50 + backoff 150 + 314 = 514 µs
+    # a frame finds a background frame on the air with the probability 0.5 · 314 / 514 (Poisson arrivals see
+    # time averages): then it backs off and waits, else it goes at once with the quiet latency (DATA, 50 µs)
     assert q[0] == pytest.approx(50e-6, abs=1e-12)
     at_once = sum(x == pytest.approx(q[0], abs=1e-12) for x in b)
-    assert binomial_ok(at_once, len(b), 0.5)
+    assert binomial_ok(at_once, len(b), 1.0 - 0.5 * 314 / 514)
     assert all(x >= q[0] + busy.phy.ifs_us * 1e-6 for x in b if x != pytest.approx(q[0], abs=1e-12))
 
 
