@@ -408,6 +408,9 @@ class WifiChannel:
         starts, out = self._prune(t, src), []
         if self.since is None:
             self.since = max(t, free)
+        slot, pause = self._slot_s, self.stretch
+        aligned = self._aligned and free > -math.inf
+        frames = attempts_sum = 0
         for _ in range(n):
             if starts is not None and len(starts) >= self.queue_packets:
                 st.queue_dropped += 1
@@ -416,7 +419,8 @@ class WifiChannel:
             u = rng.random()
             if group:
                 attempts, ok = 1, u >= probs[others]
-                st.collisions += not ok
+                if not ok:
+                    st.collisions += 1
             elif u < ok1:  # the first attempt went through (the common case: no logarithm)
                 attempts, ok = 1, True
             else:
@@ -426,21 +430,25 @@ class WifiChannel:
                 st.retries += attempts - 1
                 st.failed += not ok
             if lone:
-                start = max(t, free + ifs, back)
-                if start == t and self._aligned and free > -math.inf:  # the next slot boundary after t
-                    start = free + ifs + math.ceil((t - free - ifs) / self._slot_s - 1e-9) * self._slot_s
+                start = free + ifs
+                if back > start:
+                    start = back
+                if t > start:  # idle for the IFS already: at once, with EDCA at the next slot boundary
+                    start = start + math.ceil((t - start) / slot - 1e-9) * slot if aligned else t
                 end = start + lone_s + (attempts - 1) * a
             else:
                 start = t if t > free else free
                 end = start + attempts * a
             if starts is not None and start > t:
                 starts.append(start)
-            back = end + (ifs + int(rng.random() * wait) * self._slot_s) * self.stretch
+            back = end + (ifs + int(rng.random() * wait) * slot) * pause
             out.append(end - tail if ok else None)
-            st.frames += 1
-            st.attempts += attempts
+            frames += 1
+            attempts_sum += attempts
             st.airtime_s += end - start
             free = end
+        st.frames += frames
+        st.attempts += attempts_sum
         self.free = busy[src] = free
         self.backoff[src] = back
         return out, free
