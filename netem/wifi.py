@@ -392,6 +392,10 @@ class WifiChannel:
         freeze a backoff for their share of the time. With contenders every attempt is charged Bianchi's channel
         time per attempt (:meth:`table`)."""
         st, busy, free = self.stats, self.busy, self.free
+        starts = self._prune(t, src)
+        if starts is not None and len(starts) >= self.queue_packets:  # the queue is full: all n tail-dropped
+            st.queue_dropped += n
+            return [None] * n, free
         others = 0
         if free > t:  # on an idle medium nobody has a frame
             for name, until in busy.items():
@@ -405,7 +409,7 @@ class WifiChannel:
             u = rng.random()
             if u < self.load and back < t:  # a background frame on the air: its residual, then a backoff
                 back = t + u / self.load * self._bg_busy_s + (ifs + int(rng.random() * wait) * self._slot_s) * self.stretch
-        starts, out = self._prune(t, src), []
+        out = []
         if self.since is None:
             self.since = max(t, free)
         slot, pause = self._slot_s, self.stretch
