@@ -23,7 +23,7 @@ PAPER = ROOT / "configs" / "scenarios" / "paper_example_n2.yaml"
 
 
 @pytest.mark.slow
-def test_example_writes_a_whole_directory_and_full_communication_is_most_accurate(tmp_path):
+def test_example_writes_a_whole_directory_and_every_codec_converges(tmp_path):
     out = tmp_path / "example"
     args = argparse.Namespace(comparison="example", scenario=PAPER, duration=60.0, out=out, workers=2, force=False)
     assert compare.main(args) == 0
@@ -33,7 +33,10 @@ def test_example_writes_a_whole_directory_and_full_communication_is_most_accurat
     rows = {r["case"]: r for r in csv.DictReader((out / "table.csv").open())}
     assert len(rows) == len(compare.EXPERIMENTS["example"].cases)
     fc, plain = float(rows["FC"]["final_cost"]), float(rows["RC autoencoder (paper)"]["final_cost"])
-    assert fc <= 1e-15 < plain  # the plain autoencoder's D(E(0)) != 0 sets a floor above FC
+    # FC converges to rounding; the paper's plain autoencoder at least as well as the paper's own (its
+    # highest final cost over 200 tasks, 4.38e-9: the retrained model has no D(E(0)) floor above that)
+    assert fc <= 1e-15 and plain <= 4.4e-9
+    assert all(float(r["final_cost"]) <= 4.4e-9 for r in rows.values())
     assert int(rows["RC autoencoder (paper), float16"]["bytes_per_message"]) == 20
 
 
