@@ -44,11 +44,6 @@ DEB_STAMP := $(DEB_VENV)/.installed-stamp
 DEB_HOME  := $(DEB_VENV)/cyclonedds-home
 # the DDS tests run again on the Debian build: engine equality, hosts in namespaces, faults, security
 DEB_TESTS := tests/test_dds_engine.py tests/test_dds_netns.py tests/test_security.py $(wildcard tests/test_faults.py)
-# known to fail on 0.10.2 (issue 11 item 2, the DDS boundary): the run directory is not written within
-# the tests' bounds after Ctrl-C (20 s) and for separately started processes (60 s); on 11.x they pass
-DEB_KNOWN := --deselect tests/test_dds_engine.py::test_ctrl_c_stops_every_process \
-             --deselect tests/test_dds_engine.py::test_process_commands_run_on_their_own
-
 deb-env: $(DEB_STAMP)
 
 $(DEB_STAMP): pyproject.toml
@@ -67,7 +62,7 @@ $(DEB_STAMP): pyproject.toml
 test-deb:
 	@if ! command -v apt-get >/dev/null; then echo "test-deb: skipped: no apt-get here (the secure build needs Debian's libddsc0debian)"; \
 	elif [ "$$(id -u)" != 0 ] && [ ! -f $(DEB_STAMP) ]; then echo "test-deb: skipped: apt-get needs root (run make deb-env as root once)"; \
-	else $(MAKE) deb-env && $(DEB_VENV)/bin/python -m pytest -q $(DEB_TESTS) $(DEB_KNOWN); fi
+	else $(MAKE) deb-env && $(DEB_VENV)/bin/python -m pytest -q $(DEB_TESTS); fi
 
 bench: $(STAMP)
 	for b in benchmarks/bench_*.py; do $(BIN)/python $$b || exit 1; done
