@@ -47,8 +47,8 @@ class Delivery:
     t_send: float
 
 
-class Network:
-    """The links and the medium of one run (``profile`` for every data topic it lists)."""
+class LinkedNetwork:
+    """What every network backend keeps: the run's links (made on first use) and its pending deliveries."""
 
     def __init__(self, profile: NetworkProfile, seed: int, roster: Roster, dt: float):
         """``dt``: the sampling time δt; a sample of step k is at simulated time k·δt, which is what the
@@ -56,17 +56,9 @@ class Network:
         lock-step DDS run that goes faster than real time)."""
         self.profile, self.seed, self.roster, self.dt = profile, seed, roster, dt
         self.applies = frozenset(profile.topics)
-        sm = profile.shared_medium
-        self.medium = Medium(sm, profile.queue_packets) if sm is not None and sm.model == "fifo" else None
-        #: the 802.11 channel (docs/channel-model.md): every agent and the simulator are stations on it
-        self.channel = (WifiChannel(sm, roster.agent_names() + [SIM], derive_seed(seed, "wifi"),
-                                    profile.queue_packets) if isinstance(sm, WifiMedium) else None)
         self._links: dict[tuple[str, str, str], Link] = {}
-        self._routes: dict[tuple[str, str], list[tuple[str, Link]]] = {}  # (topic, src) -> [(dst, link)]
         self._heap: list[tuple[float, int, str, str, Any, float]] = []  # (t, order, dst, topic, item, t_send)
         self._order = itertools.count()
-        self._mac = profile.mac_overhead_bytes
-        self._wire: dict[int, int] = {}  # payload bytes -> on-wire bytes
 
     def link(self, topic: str, src: str, dst: str) -> Link:
         key = (topic, src, dst)
@@ -74,6 +66,25 @@ class Network:
         if ln is None:
             ln = self._links[key] = Link(self.profile, self.seed, topic, src, dst)
         return ln
+
+    def next_time(self) -> Optional[float]:
+        """When the next known delivery happens (None: none pending)."""
+        return self._heap[0][0] if self._heap else None
+
+
+class Network(LinkedNetwork):
+    """The links and the medium of one run (``profile`` for every data topic it lists)."""
+
+    def __init__(self, profile: NetworkProfile, seed: int, roster: Roster, dt: float):
+        super().__init__(profile, seed, roster, dt)
+        sm = profile.shared_medium
+        self.medium = Medium(sm, profile.queue_packets) if sm is not None and sm.model == "fifo" else None
+        #: the 802.11 channel (docs/channel-model.md): every agent and the simulator are stations on it
+        self.channel = (WifiChannel(sm, roster.agent_names() + [SIM], derive_seed(seed, "wifi"),
+                                    profile.queue_packets) if isinstance(sm, WifiMedium) else None)
+        self._routes: dict[tuple[str, str], list[tuple[str, Link]]] = {}  # (topic, src) -> [(dst, link)]
+        self._mac = profile.mac_overhead_bytes
+        self._wire: dict[int, int] = {}  # payload bytes -> on-wire bytes
 
     def _route(self, topic: str, src: str) -> list[tuple[str, Link]]:
         route = self._routes.get((topic, src))
@@ -137,10 +148,6 @@ class Network:
             t_d = ln.transmit(t, wire, t_air, t_sim)
             if t_d is not None:
                 heapq.heappush(heap, (t_d, next(order), dst, topic, item, t))
-
-    def next_time(self) -> Optional[float]:
-        """When the next known delivery happens (None: none pending)."""
-        return self._heap[0][0] if self._heap else None
 
     def run_until(self, t: float) -> list[Delivery]:
         """The deliveries of the earliest instant ≤ ``t`` (all of them, in order), or [] if none."""

@@ -33,8 +33,8 @@ from pathlib import Path
 from typing import Any, Optional
 
 from dmpc.errors import ConfigError, RunError
-from netem.links import IPV4_BYTES, UDP_BYTES, Link, LinkStats, derive_seed, packets_of, wire_bytes
-from netem.network import Delivery, link_stats, pop_instant
+from netem.links import IPV4_BYTES, UDP_BYTES, LinkStats, derive_seed, packets_of, wire_bytes
+from netem.network import Delivery, LinkedNetwork, link_stats, pop_instant
 from netem.settings import NetworkProfile, WifiMedium
 from netem.topology import SIM, Roster
 
@@ -163,34 +163,23 @@ class Ns3Channel:
         self.ch.Destroy()
 
 
-class Ns3Network:
+class Ns3Network(LinkedNetwork):
     """The run's network on ns-3's channel: the interface of :class:`netem.network.Network`."""
 
     def __init__(self, profile: NetworkProfile, seed: int, roster: Roster, dt: float):
         if not isinstance(profile.shared_medium, WifiMedium):
             raise ConfigError("network.backend: ns3 needs shared_medium: {model: wifi, ...}")
-        self.profile, self.seed, self.roster, self.dt = profile, seed, roster, dt
-        self.applies = frozenset(profile.topics)
+        super().__init__(profile, seed, roster, dt)
         self.w = profile.shared_medium
         self.geometry = g = profile.ns3
         names = roster.agent_names() + [SIM]
         self.channel = Ns3Channel(self.w, names, derive_seed(seed, "ns3") % 2**62, profile.queue_packets, g,
                                   {SIM: g.sim_position})
-        self._links: dict[tuple[str, str, str], Link] = {}
-        self._heap: list[tuple[float, int, str, str, Any, float]] = []
-        self._order = itertools.count()
         self._ids = itertools.count()
         #: frame id -> (topic, src, item, t_send, t_sim, wire, {dst: fragments still to arrive})
         self._flight: dict[int, tuple[str, str, Any, float, float, int, dict[str, int]]] = {}
         self._last_send = -math.inf
         self._sent = 0
-
-    def link(self, topic: str, src: str, dst: str) -> Link:
-        key = (topic, src, dst)
-        ln = self._links.get(key)
-        if ln is None:
-            ln = self._links[key] = Link(self.profile, self.seed, topic, src, dst)
-        return ln
 
     def send(self, t: float, topic: str, src: str, msg: Any, payload_bytes: int, item: Any = None) -> None:
         """Offer one sample of ``topic`` from ``src`` at t (as :meth:`netem.network.Network.send`)."""
@@ -236,10 +225,6 @@ class Ns3Network:
         t_d = self.link(topic, src, dst).transmit(t_send, wire, t, t_sim)
         if t_d is not None:
             heapq.heappush(self._heap, (t_d, next(self._order), dst, topic, item, t_send))
-
-    def next_time(self) -> Optional[float]:
-        """The next delivery already known (ns-3 may still produce an earlier one)."""
-        return self._heap[0][0] if self._heap else None
 
     def run_until(self, t: float) -> list[Delivery]:
         """The deliveries of the earliest instant ≤ t, simulating ns-3 up to it; [] if there is none."""
