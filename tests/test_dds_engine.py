@@ -140,6 +140,16 @@ exec {sys.executable} "$@"
     assert took < 25.0
 
 
+def start_dds_run(out, *settings: str, text: bool = True) -> subprocess.Popen:
+    """``dmpc run`` of the paper example on dds with the exact plant (and ``settings`` as --set), as its
+    own process group, its output in one pipe."""
+    cmd = [sys.executable, "-m", "cosim.cli", "run", str(SCENARIOS / "paper_example_n2.yaml"), "--quiet",
+           "--set", "engine=dds", "--set", "plant.model=exact_unicycle", "--out", str(out)]
+    for kv in settings:
+        cmd += ["--set", kv]
+    return subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=text)
+
+
 def launched_run(parent: int, timeout_s: float) -> tuple[int, str]:
     """(domain id, run id) of the run a launcher process started, read off its children's command lines."""
     end = time.monotonic() + timeout_s
@@ -170,10 +180,7 @@ def wait_progress(domain: int, run_id: str, steps: int, timeout_s: float) -> int
 
 def test_ctrl_c_stops_every_process(tmp_path):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "cosim.cli", "run", str(SCENARIOS / "paper_example_n2.yaml"), "--quiet",
-           "--set", "engine=dds", "--set", "plant.model=exact_unicycle", "--set", "pacing=realtime",
-           "--out", str(out)]
-    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+    proc = start_dds_run(out, "pacing=realtime", text=False)
     # started and running (realtime: 200 s to go): seen on DDS, however loaded the host is
     assert wait_progress(*launched_run(proc.pid, 60.0), steps=8, timeout_s=60.0) >= 8
     assert proc.poll() is None

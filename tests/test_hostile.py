@@ -19,8 +19,8 @@ import pytest
 
 from cosim.config import validate_scenario
 from cosim.engines.inproc import run_inproc
-from tests.conftest import SCENARIOS, scenario_doc
-from tests.test_dds_engine import launched_run, wait_progress
+from tests.conftest import scenario_doc
+from tests.test_dds_engine import launched_run, start_dds_run, wait_progress
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow]
 
@@ -86,10 +86,7 @@ STRANGER = textwrap.dedent("""
 
 def dds_run_with_a_stranger(tmp_path, mode: str, count: int):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "cosim.cli", "run", str(SCENARIOS / "paper_example_n2.yaml"), "--quiet",
-           "--set", "engine=dds", "--set", "plant.model=exact_unicycle", "--set", "duration_s=200",
-           "--out", str(out)]
-    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = start_dds_run(out, "duration_s=200")
     try:
         domain, run_id = launched_run(proc.pid, 60.0)
         assert wait_progress(domain, run_id, steps=4, timeout_s=60.0) >= 4

@@ -12,8 +12,6 @@ import json
 import multiprocessing as mp
 import os
 import signal
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -22,8 +20,8 @@ import pytest
 
 from cosim.config import validate_scenario
 from cosim.runner import run_scenario
-from tests.conftest import SCENARIOS, scenario_doc
-from tests.test_dds_engine import launched_run, wait_progress
+from tests.conftest import scenario_doc
+from tests.test_dds_engine import launched_run, start_dds_run, wait_progress
 
 pytestmark = [pytest.mark.dds, pytest.mark.slow]
 
@@ -76,10 +74,7 @@ def _recorder_of(parent: int) -> int:
 
 def test_a_killed_recorder_loses_nothing_it_had_and_the_formation_goes_on(tmp_path):
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "cosim.cli", "run", str(SCENARIOS / "paper_example_n2.yaml"), "--quiet",
-           "--set", "engine=dds", "--set", "plant.model=exact_unicycle", "--set", "duration_s=120",
-           "--out", str(out)]
-    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = start_dds_run(out, "duration_s=120")
     try:
         domain, run_id = launched_run(proc.pid, 60.0)
         assert wait_progress(domain, run_id, steps=120, timeout_s=60.0) >= 120
