@@ -54,9 +54,13 @@ $(DEB_STAMP): pyproject.toml
 	  mkdir -p $(DEB_HOME)/lib $(DEB_HOME)/bin && \
 	  ln -sfn /usr/include $(DEB_HOME)/include && ln -sf $$lib/libddsc.so $(DEB_HOME)/lib/libddsc.so && \
 	  ln -sfn $$lib/cmake $(DEB_HOME)/lib/cmake && ln -sf $$(command -v idlc) $(DEB_HOME)/bin/idlc
-	CYCLONEDDS_HOME=$(abspath $(DEB_HOME)) $(DEB_VENV)/bin/pip install -q --no-binary cyclonedds cyclonedds==0.10.2
+	# --no-cache-dir: the built binding records the path of the libddsc it was built against; a wheel cached
+	# from another checkout points at that checkout's home, and the plugins next to it are not found
+	CYCLONEDDS_HOME=$(abspath $(DEB_HOME)) $(DEB_VENV)/bin/pip install -q --no-cache-dir --force-reinstall \
+	  --no-binary cyclonedds cyclonedds==0.10.2
 	$(DEB_VENV)/bin/pip install -q -e '.[dev]'
-	$(DEB_VENV)/bin/python -c "import cyclonedds.core, netem.dds_security as s; print('secure build:', s.plugin_dir())"
+	$(DEB_VENV)/bin/python -c "import cyclonedds.core, netem.dds_security as s; d = s.plugin_dir(); \
+	  assert d, f'no DDS Security plugins next to {s.loaded_library()}'; print('secure build:', d)"
 	touch $@
 
 test-deb:

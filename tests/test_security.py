@@ -194,19 +194,19 @@ def test_a_secured_run_is_deaf_to_intruders_and_equals_the_undisturbed_run(tmp_p
     - a valid certificate and documents of another CA (identities named like ours);
     - our CA's read-only ``guest``: allowed on the domain, not permitted to write candidates.
     """
-    duration = 120.0  # ~25 s of steps on this host: time for the other intruders to join
+    # realtime-wait: at least δt per step (the run lasts ≥ 60 s of wall time however fast or loaded the host,
+    # time for the intruders to start and write), and never a step before every input (the trajectory stays
+    # the lock-step one, so it must equal inproc)
+    duration = 60.0
     s = validate_scenario(scenario_doc("paper_example_n2", plant={"model": "exact_unicycle"}, duration_s=duration))
     ref, steps = run_inproc(s), s.steps
     ours, foreign = tmp_path / "ours", tmp_path / "foreign"
     init_security(ours, robots=2, observers=["guest"])
     init_security(foreign, robots=2)
     out = tmp_path / "run"
-    cmd = [sys.executable, "-m", "cosim.cli", "run", str(SCENARIOS / "paper_example_n2.yaml"), "--quiet",
-           "--set", "engine=dds", "--set", "plant.model=exact_unicycle", "--set", f"duration_s={duration:g}",
-           "--set", f"security.dir={ours}", "--out", str(out)]
-    from tests.test_dds_engine import launched_run
+    from tests.test_dds_engine import launched_run, start_dds_run
 
-    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    proc = start_dds_run(out, f"duration_s={duration:g}", "pacing=realtime-wait", f"security.dir={ours}")
     intruders = []
     try:
         domain, run_id = launched_run(proc.pid, 60.0)
