@@ -86,7 +86,8 @@ def test_killed_agent_no_wait_carries_on_and_its_robot_stops():
     # held, then stopped: from the step it was lost the robot stands still; the other one drives on
     assert stationary_after(rec, 1, lost["k"])
     assert np.all(np.isfinite(rec.inputs[: lost["k"], 1])) and np.any(rec.inputs[: lost["k"], 1] != 0.0)
-    assert np.linalg.norm(rec.poses[-1, 0, :2] - rec.poses[lost["k"], 0, :2]) > 0.05
+    # robot 0 still got fresh inputs from its live agent (how far it drove depends on when the kill landed)
+    assert not stationary_after(rec, 0, lost["k"]) and np.any(rec.inputs[lost["k"]: rec.steps_done, 0] != 0.0)
     # not a clean run, and it says why
     assert not sm["complete"] and "robot 1 was lost" in sm["error"] and "no report from agent 1" in sm["error"]
     assert processes_of(rec.dds["run_id"]) == []
