@@ -249,6 +249,15 @@ def resolve_paths(s: Scenario) -> Scenario:
     return s.model_copy(update=update) if update else s
 
 
+def input_files(s: Scenario) -> list[Path]:
+    """The files a resolved scenario reads besides itself: its FMU and its codec's model card.
+
+    (The card records the SHA-256 of its weights, so the card's bytes stand for both.)"""
+    files = [Path(s.plant.fmu)] if isinstance(s.plant, FmuPlantSettings) else []
+    model = model_path(s.codec)
+    return files + ([model] if model is not None else [])
+
+
 # -- the one pass -------------------------------------------------------------------------------
 def validate_scenario(doc: Any, overrides: Optional[list[str]] = None) -> Scenario:
     """Resolve names, apply overrides, validate and resolve paths of a raw mapping."""

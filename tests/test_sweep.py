@@ -187,3 +187,22 @@ def test_a_cached_row_is_the_json_of_its_run(tmp_path):
     res = sweep_run.run_sweep(spec, points(spec, Path("paper_example_n2")), tmp_path / "s", workers=1)
     row = json.loads((tmp_path / "s" / "runs" / f"{res.table['run'][0]}.json").read_text())
     assert row["final_cost"] == res.table["final_cost"][0] and row["codec.dtype"] == "float16"
+
+
+def test_a_retrained_model_under_the_same_name_is_not_taken_from_the_cache(tmp_path):
+    """The cache key covers the model card's bytes (which carry the weights' SHA-256), not only its path."""
+    import shutil
+
+    from cosim.config import model_path, validate_scenario
+
+    card = model_path(validate_scenario(scenario_doc("paper_example_n2", codec={"name": "autoencoder"})).codec)
+    mine = tmp_path / "ae.json"
+    shutil.copy(card, mine)
+    shutil.copy(card.with_suffix(".npz"), tmp_path / "ae.npz")
+    spec = _spec(grid={"codec.model": [str(mine)]}, set=SHORT + ["codec.name=autoencoder"])
+    before = points(spec, Path("paper_example_n2"))[0].key
+    assert points(spec, Path("paper_example_n2"))[0].key == before  # same files: same key
+    doc = json.loads(mine.read_text())
+    doc["weights_sha256"] = "0" * 64  # what a retraining changes in the card
+    mine.write_text(json.dumps(doc))
+    assert points(spec, Path("paper_example_n2"))[0].key != before

@@ -23,6 +23,7 @@ from __future__ import annotations
 import hashlib
 import itertools
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any, Optional, Union
 
@@ -30,7 +31,8 @@ import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
-from cosim.config import Scenario, dump_scenario, format_validation_error, load_scenario, read_yaml, scenario_file
+from cosim.config import (Scenario, dump_scenario, format_validation_error, input_files, load_scenario, read_yaml,
+                          scenario_file)
 from cosim.resources import is_name, root
 from dmpc.errors import ConfigError
 
@@ -63,10 +65,14 @@ class Point:
     values: dict[str, Any]
     scenario: Scenario
 
-    @property
+    @cached_property
     def key(self) -> str:
-        """The run's cache key: a hash of its resolved config (every default spelled out)."""
-        return hashlib.sha256(dump_scenario(self.scenario).encode()).hexdigest()[:20]
+        """The run's cache key: a hash of its resolved config (every default spelled out) and of the
+        bytes of the files it reads, so a retrained model or a rebuilt FMU under the same name runs again."""
+        h = hashlib.sha256(dump_scenario(self.scenario).encode())
+        for f in input_files(self.scenario):
+            h.update(f"|{f}|".encode() + (f.read_bytes() if f.is_file() else b"(missing)"))
+        return h.hexdigest()[:20]
 
 
 def yaml_value(value: Any) -> str:
