@@ -61,6 +61,9 @@ class Channel
     {
         RngSeedManager::SetSeed(seed);
         RngSeedManager::SetRun(run);
+        // streams are numbered from 0 for every channel: its draws depend on its seed, not on how many
+        // channels this process built before it
+        RngSeedManager::ResetNextStreamIndex();
         m_n = nStations;
         m_nodes.Create(nStations + nBackground + 1);
         WifiHelper wifi;
