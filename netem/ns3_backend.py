@@ -113,7 +113,8 @@ class Ns3Channel:
         self.w, self.stations = w, list(stations)
         self.index = {name: i for i, name in enumerate(self.stations)}
         self.ch = ch = cpp.Channel()
-        n, b = len(self.stations), w.background_stations
+        # background stations (and their sink) only with background traffic: idle, they would only listen
+        n, b = len(self.stations), w.background_stations if w.background_load > 0.0 else 0
         ch.Build(n, b, w.mode == "infrastructure", w.standard, _mode(w.standard, w.data_rate_mbps),
                  _mode(w.standard, w.basic_rate_mbps), w.qos or w.standard == "n", w.short_slot, w.short_gi,
                  w.retry_limit + 1, queue_packets or 100_000, geometry.tx_power_dbm, geometry.path_loss_exponent,
@@ -122,14 +123,13 @@ class Ns3Channel:
             ch.SetPosition(self.index[name], x, y)
         cx, cy = geometry.sim_position
         sink = n + b
-        ch.SetPosition(sink, cx, cy)
-        rate = background_rate(w) if b and w.background_load > 0.0 else 0.0
+        if b or w.mode == "infrastructure":
+            ch.SetPosition(sink, cx, cy)
         for j in range(b):
             a = 2.0 * math.pi * j / b
             r = geometry.background_radius_m
             ch.SetPosition(n + j, cx + r * math.cos(a), cy + r * math.sin(a))
-            if rate > 0.0:
-                ch.Background(n + j, sink, w.background_frame_bytes - UDP_BYTES - IPV4_BYTES, rate)
+            ch.Background(n + j, sink, w.background_frame_bytes - UDP_BYTES - IPV4_BYTES, background_rate(w))
         self.now = 0.0
         if w.mode == "infrastructure":
             self._associate(n)
@@ -172,9 +172,13 @@ class Ns3Network(LinkedNetwork):
         super().__init__(profile, seed, roster, dt)
         self.w = profile.shared_medium
         self.geometry = g = profile.ns3
-        names = roster.agent_names() + [SIM]
+        # the simulator's station only if it sends (pose) or reads (input) a frame: an idle listener changes
+        # nothing on ns-3's channel (same receptions to the bit, tests/test_ns3.py) but costs a fifth of the
+        # events of the paper's 4-robot run (docs/ns3-backend.md, "Cost")
+        sim_on_air = bool(self.applies & {"pose", "input"})
+        names = roster.agent_names() + ([SIM] if sim_on_air else [])
         self.channel = Ns3Channel(self.w, names, derive_seed(seed, "ns3") % 2**62, profile.queue_packets, g,
-                                  {SIM: g.sim_position})
+                                  {SIM: g.sim_position} if sim_on_air else {})
         self._ids = itertools.count()
         #: frame id -> (topic, src, item, t_send, t_sim, wire, {dst: fragments still to arrive})
         self._flight: dict[int, tuple[str, str, Any, float, float, int, dict[str, int]]] = {}

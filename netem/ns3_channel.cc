@@ -1,8 +1,9 @@
 // The ns-3 side of netem/ns3_backend.py (docs/ns3-backend.md): one 802.11 channel of stations with UDP
 // sockets, driven from Python on ns-3's virtual time. Compiled at run time by cppyy (ns3 PyPI package).
 //
-// Node order: the foreground stations 0..n-1 (the run's agents and the simulator), then the background
-// stations, then the sink of the background traffic (adhoc) or the access point (infrastructure).
+// Node order: the foreground stations 0..n-1 (the run's agents, and the simulator if it has frames to send
+// or receive), then the background stations, then the sink of the background traffic (adhoc, only with
+// background stations) or the access point (infrastructure).
 #include "ns3/boolean.h"
 #include "ns3/config.h"
 #include "ns3/double.h"
@@ -65,7 +66,9 @@ class Channel
         // channels this process built before it
         RngSeedManager::ResetNextStreamIndex();
         m_n = nStations;
-        m_nodes.Create(nStations + nBackground + 1);
+        // no idle sink: a station that only listens costs events and changes nothing on the channel
+        const bool sinkOrAp = infra || nBackground > 0;
+        m_nodes.Create(nStations + nBackground + (sinkOrAp ? 1 : 0));
         WifiHelper wifi;
         wifi.SetStandard(standard == "b"   ? WIFI_STANDARD_80211b
                          : standard == "g" ? WIFI_STANDARD_80211g
@@ -114,7 +117,10 @@ class Channel
                         UintegerValue(0), "BE_MaxAmsduSize", UintegerValue(0), "FrameRetryLimit",
                         UintegerValue(attempts));
         }
-        devs.Add(wifi.Install(phy, mac, m_nodes.Get(nStations + nBackground)));
+        if (sinkOrAp)
+        {
+            devs.Add(wifi.Install(phy, mac, m_nodes.Get(nStations + nBackground)));
+        }
         if (standard == "n")
         {
             Config::Set("/NodeList/*/DeviceList/*/$ns3::WifiNetDevice/HtConfiguration/"

@@ -100,6 +100,35 @@ def test_quick_validation_points_meet_the_bars():
         assert math.isfinite(row["ns3_median_ms"]) and row["ns3_median_ms"] > 0.5
 
 
+def test_an_idle_station_is_left_off_the_air_and_changes_nothing():
+    """A station that neither sends nor reads a frame only costs ns-3 events (docs/ns3-backend.md, "Cost"):
+    the simulator's is left out when no pose or input goes over the air, and with it or without it two
+    contending stations' frames arrive at the same instants to the nanosecond."""
+    from netem.ns3_backend import WARMUP_S, Ns3Channel, Ns3Network
+    from netem.settings import Ns3Settings, WifiMedium
+
+    def arrivals(stations: list[str]) -> list[tuple[float, int, int]]:
+        positions = {n: (float(i), 0.0) for i, n in enumerate(stations)}
+        ch = Ns3Channel(WifiMedium(standard="g", data_rate_mbps=54.0), stations, 3, None, Ns3Settings(), positions)
+        try:
+            ch.ch.stopOnRx = False
+            for k in range(200):  # both at once, three frames each: backoff, collisions, retries
+                for j in range(3):
+                    ch.transmit_at(0.01 * k, "a", 300, "b", 6 * k + j)
+                    ch.transmit_at(0.01 * k, "b", 300, "a", 6 * k + 3 + j)
+            ch.ch.RunUntil(WARMUP_S + 3.0)
+            return [(a.t, a.dst, a.id) for a in ch.ch.arrivals]
+        finally:
+            ch.close()
+
+    alone, overheard = arrivals(["a", "b"]), arrivals(["a", "b", "listener"])
+    assert len(alone) == 1200 and alone == overheard
+    for topics, on_air in ((["candidate"], False), (["candidate", "pose"], True), (["input"], True)):
+        net = Ns3Network(NetworkProfile.model_validate({**GOOD_WIFI, "topics": topics}), 0, Roster(2), dt=0.25)
+        net.close()
+        assert ("sim" in net.channel.stations) == on_air
+
+
 def test_ns3_backend_is_inproc_only():
     """The DDS engine's medium relay runs the analytic channel: asking it for ns-3 is a config error."""
     doc = scenario_doc("paper_example_n2", engine="dds", network=GOOD_WIFI)
