@@ -4,7 +4,8 @@ The run: parallel parking, four robots, p̄ = 10, T = 200 s, full communication 
 waiting (paper tables 3 and 4), on one 802.11g profile (ad hoc, unicast per reader at
 54 Mbit/s, the candidates on the air). The ns-3 time includes compiling the channel
 (cppyy, once per process); it is printed apart. CPU time is printed beside the wall time: on a shared
-machine the wall time is the load's. Bar: ≤ 60 s for the ns-3 run (issue 9).
+machine the wall time is the load's. Bar: ≤ 60 s for the ns-3 run (issue 9). The ns-3 run includes the
+controller's own time, which is what the analytic run takes: their difference is printed as ns-3's part.
 
     .venv/bin/python benchmarks/bench_ns3.py [--duration 200] [--background 0.0]
 """
@@ -49,17 +50,22 @@ def main() -> int:
     t0 = time.perf_counter()
     load()
     compile_s = time.perf_counter() - t0
-    rows = []
+    times = {}
     for backend in ("analytic", "ns3"):
         wall, cpu, sm = run(backend, args.duration, args.background)
-        rows.append((backend, wall, sm))
+        times[backend] = (wall, cpu)
         print(f"{backend:>8}: wall {wall:7.1f} s  cpu {cpu:7.1f} s  received {sm['received_fraction']:.3f}  "
               f"final cost {sm['final_cost']:.3e}  error {sm['error']}", flush=True)
-    ns3_wall = rows[1][1]
+    (a_wall, a_cpu), (n_wall, n_cpu) = times["analytic"], times["ns3"]
+    frames = sm["network"]["medium"]["frames"]
     print(f"ns-3 channel compile (once per process): {compile_s:.1f} s")
-    print(f"ns-3 backend, 4 robots, p̄=10, T={args.duration:g} s, FC no-wait: {ns3_wall:.1f} s wall "
-          f"(bar {BAR_S:g} s: {'met' if ns3_wall <= BAR_S else 'MISSED'}); analytic: {rows[0][1]:.1f} s")
-    return 0 if ns3_wall <= BAR_S else 1
+    print(f"ns-3's part (ns-3 run - analytic run): wall {n_wall - a_wall:.1f} s  cpu {n_cpu - a_cpu:.1f} s  "
+          f"({frames} frames, {(n_cpu - a_cpu) / max(frames, 1) * 1e6:.0f} us of cpu per frame); "
+          f"ns-3 / analytic: wall {n_wall / a_wall:.2f}  cpu {n_cpu / a_cpu:.2f}")
+    print(f"ns-3 backend, 4 robots, p̄=10, T={args.duration:g} s, FC no-wait: {n_wall:.1f} s wall, {n_cpu:.1f} s cpu "
+          f"(bar {BAR_S:g} s: {'met' if n_wall <= BAR_S else 'MISSED'}); analytic: {a_wall:.1f} s wall, "
+          f"{a_cpu:.1f} s cpu")
+    return 0 if n_wall <= BAR_S else 1
 
 
 if __name__ == "__main__":
