@@ -3,7 +3,8 @@
 :class:`Ns3Network` presents the interface of :class:`netem.network.Network` to
 :class:`netem.bus.VirtualBus` (``send`` at t; ``run_until`` hands out the deliveries
 in time order), but the channel is ns-3's (docs/ns3-backend.md): one Wi-Fi station
-per agent and one for the simulator, the profile's background stations, and
+per agent, one for the simulator if it sends or reads an emulated topic (pose, input),
+the profile's background stations and their sink if there is background load, and
 in infrastructure mode an access point, all on one YANS channel with log-distance
 path loss. A sample is one UDP datagram per RTPS packet (:func:`netem.links.wire_bytes`
 minus the UDP/IPv4 headers, which ns-3 adds itself), broadcast once (``multicast``)
