@@ -65,6 +65,9 @@ class Scenario(BaseModel):
     name: str = Field(description="scenario name, used in reports")
     seed: int = Field(0, description="seed of every random draw of the run")
     duration_s: float = Field(gt=0.0, description="simulated time T in s")
+    max_runtime_s: Optional[float] = Field(None, gt=0.0, description="a limit on the run's clock (emulated "
+                                           "on inproc, wall on dds): a run that reaches it before its last "
+                                           "step stops, incomplete (None: no limit)")
     engine: Literal["inproc", "dds"] = "inproc"
     pacing: Pacing = Field("lockstep", description="lockstep: a step as soon as every input is in; realtime: "
                                                    "one step per δt, late inputs held; realtime-wait: at least "
@@ -89,6 +92,9 @@ class Scenario(BaseModel):
             )
         if self.engine == "dds" and self.network.backend == "ns3":
             raise ValueError("network.backend: ns3 runs on engine: inproc only (docs/ns3-backend.md)")
+        if self.max_runtime_s is not None and self.max_runtime_s < self.duration_s:
+            raise ValueError(f"max_runtime_s={self.max_runtime_s:g} s is below duration_s={self.duration_s:g} s: "
+                             "no run could reach its end")
         c = self.controller
         if c.dt < MIN_DT_S:
             raise ValueError(f"controller.dt={c.dt:g} s is below the smallest supported step {MIN_DT_S:g} s")

@@ -57,6 +57,10 @@ class RobotLost(RunError):
     """A robot's input stopped coming and ``faults.on_lost_robot`` is ``stop``."""
 
 
+class RuntimeLimit(RunError):
+    """The run's clock reached the scenario's ``max_runtime_s`` before its last step."""
+
+
 class FaultSettings(BaseModel):
     """``faults:`` what the simulator does when a robot's controller stops answering (a dead or frozen agent)."""
 
@@ -120,10 +124,11 @@ class Simulator:
                  pacing: Pacing, input_timeout_s: float,
                  pose_resend_s: Optional[float] = None, on_step: Optional[Callable[[int], None]] = None,
                  input_bounds: Optional[tuple[np.ndarray, np.ndarray]] = None,
-                 faults: Optional[FaultSettings] = None):
+                 faults: Optional[FaultSettings] = None, max_runtime_s: Optional[float] = None):
         """``input_bounds``: (lower, upper) of (v, ω); an input outside them, or not finite, or of an
         unknown robot, is refused and counted (no controller of the run can have sent it).
-        ``faults``: what a robot whose input stops coming means (default: the run fails)."""
+        ``faults``: what a robot whose input stops coming means (default: the run fails).
+        ``max_runtime_s``: the run stops (:class:`RuntimeLimit`) when its clock reaches it (None: never)."""
         self.plant, self.now = plant, now
         self.faults = faults or FaultSettings()
         self.carry_on = self.faults.on_lost_robot == "carry_on"
@@ -133,6 +138,8 @@ class Simulator:
         self.n, self.steps, self.dt, self.pacing = n, steps, dt, pacing
         self.input_timeout_s, self.pose_resend_s = input_timeout_s, pose_resend_s
         self.on_step = on_step
+        self.max_runtime_s = max_runtime_s
+        self._limit_at = float("inf")  # the clock's time of max_runtime_s, once the run started
         self.result = SimResult.empty(steps, n)
 
     def _publish(self, k: int, z: np.ndarray) -> Loop:
@@ -147,6 +154,8 @@ class Simulator:
             res.poses[0] = z
             hold = np.zeros((n, 2))
             t0 = now()
+            if self.max_runtime_s is not None:
+                self._limit_at = t0 + self.max_runtime_s
             for k in range(self.steps):
                 t_step = now()
                 yield from self._publish(k, z)
@@ -227,7 +236,7 @@ class Simulator:
         t = self.now()
         realtime = self.pacing == "realtime"
         bound = self.faults.hold_s if self.carry_on else self.input_timeout_s
-        deadline = t0 + (k + 1) * self.dt if realtime else t + bound
+        deadline = min(t0 + (k + 1) * self.dt if realtime else t + bound, self._limit_at)
         resend = self.pose_resend_s
         next_resend = t + resend if resend else float("inf")
         got: dict[int, Input] = {}
@@ -250,6 +259,10 @@ class Simulator:
                 elif m.k < k:
                     res.late_inputs += 1
             t = self.now()
+            if t >= self._limit_at:
+                res.end_time = t
+                raise RuntimeLimit(f"simulator: the run's clock reached max_runtime_s={self.max_runtime_s:g} s "
+                                   f"at step {k} of {self.steps} ({len(got)} of {n} inputs of it in)")
             if t >= deadline:
                 if realtime or self.carry_on:  # the missing ones are held (and lost, see _miss)
                     return got

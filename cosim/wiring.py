@@ -73,4 +73,4 @@ def make_simulator(s: Scenario, plant: Plant, now: Clock, input_timeout_s: Optio
     return Simulator(plant, now, n=s.n, steps=s.steps, dt=s.controller.dt, pacing=s.pacing,
                      input_timeout_s=input_timeout_s or step_bound_s(s),
                      pose_resend_s=(s.policy.resend_ms / 1e3) if net.can_lose and "pose" in net.topics else None,
-                     on_step=on_step, input_bounds=bounds, faults=s.faults)
+                     on_step=on_step, input_bounds=bounds, faults=s.faults, max_runtime_s=s.max_runtime_s)

@@ -86,3 +86,26 @@ def test_time_below_requires_staying_below():
     assert time_below(c, 1e-8, 0.25) == 0.75
     assert time_below(c, 1e-20, 0.25) is None
     assert time_below(np.array([1e-9]), 1e-8, 0.25) == 0.0
+
+
+def test_max_runtime_stops_an_overrunning_run_incomplete_with_its_steps_kept(paper_exact):
+    """Waiting over a 150 ms link, each step takes longer than δt of emulated time: T = 5 s runs for R > T.
+    A limit between T and R stops it there; the steps it did equal the unlimited run's."""
+    slow = {"policy": {"name": "wait"}, "network": {"delay_ms": 150.0}, "duration_s": 5.0}
+    doc = paper_exact.model_dump(mode="json")
+    full = inproc.run_inproc(validate_scenario({**doc, **slow}))
+    assert full.complete and full.emulated_runtime_s > 5.0 * 1.5
+    limit = (5.0 + full.emulated_runtime_s) / 2
+    rec = inproc.run_inproc(validate_scenario({**doc, **slow, "max_runtime_s": limit}))
+    assert not rec.complete and f"max_runtime_s={limit:g} s" in rec.error
+    assert 0 < rec.steps_done < full.steps_done and rec.emulated_runtime_s == pytest.approx(limit)
+    kk = rec.steps_done
+    assert np.array_equal(rec.poses[: kk + 1], full.poses[: kk + 1])
+    assert np.array_equal(rec.inputs[:kk], full.inputs[:kk])
+
+
+def test_max_runtime_below_the_duration_is_refused_naming_the_field(paper_exact):
+    from dmpc.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="max_runtime_s=4 s is below duration_s=5 s"):
+        validate_scenario({**paper_exact.model_dump(mode="json"), "duration_s": 5.0, "max_runtime_s": 4.0})

@@ -9,7 +9,7 @@ from agents.policies import make_policy
 from agents.process import AgentLoop, PoseTimeout
 from agents.settings import PolicySettings
 from cosim.plants import ExactUnicyclePlant
-from cosim.sim_process import InputTimeout, Simulator
+from cosim.sim_process import InputTimeout, RuntimeLimit, Simulator
 from cosim.wiring import make_agent
 from netem.messages import Command, CommandKind, Input, Pose
 from tests.scripted import Script
@@ -120,6 +120,20 @@ def test_realtime_wait_takes_at_least_dt_per_step_and_never_moves_without_every_
     slow.run(s2.run())
     assert s2.result.end_time == pytest.approx(4 * 0.4) and s2.result.input_misses == 0
     assert np.array_equal(s2.result.poses, s.result.poses)  # the same inputs: the same trajectory
+
+
+def test_max_runtime_stops_a_run_whose_clock_reaches_it_and_keeps_its_steps():
+    """Robot 1 needs 0.4 s per step (the run would take 1.6 s); a limit of 1.0 s stops it in step 2."""
+    full = Robots({0: 0.01, 1: 0.4})
+    s = sim(full, "realtime-wait")
+    full.run(s.run())
+    limited = Robots({0: 0.01, 1: 0.4})
+    s2 = sim(limited, "realtime-wait", max_runtime_s=1.0)
+    with pytest.raises(RuntimeLimit, match=r"max_runtime_s=1 s at step 2 of 4 \(1 of 2 inputs of it in\)"):
+        limited.run(s2.run())
+    r = s2.result
+    assert r.steps_done == 2 and r.end_time == pytest.approx(1.0) and limited.t == pytest.approx(1.0)
+    assert np.array_equal(r.poses[:3], s.result.poses[:3])  # what it did before the limit is kept
 
 
 def test_after_the_last_step_the_agent_resends_its_input_until_stop(paper_exact):

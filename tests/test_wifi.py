@@ -251,3 +251,17 @@ def test_embedded_quick_writes_the_eight_rows_with_the_papers_numbers(tmp_path):
 def test_embedded_refuses_an_unknown_backend():
     with pytest.raises(ConfigError, match="--backend"):
         embedded.backends_of("analytic,omnet")
+
+
+def test_embedded_shape_takes_a_run_stopped_at_the_limit_as_a_lower_bound_on_its_runtime_only():
+    T = 200.0
+    stopped = {"complete": False, "runtime_limited": True, "runtime_s": embedded.RUNTIME_LIMIT_T * T,
+               "received_pct": 100.0}
+    rows = [{"backend": "b", "p": p, "type": kind, **stopped} for p, kind in embedded.PAPER]
+    holds = {text: ok for _, text, ok in embedded.shape(rows, T)}
+    assert holds["p̄=10 FC (waiting): runtime ≥ 1.8 T"]  # it ran at least 5 T: more than 1.8 T
+    assert not holds["p̄=10 RC (waiting): runtime ≤ 1.15 T"] and not holds["p̄=3 FC (waiting): runtime ≤ 1.05 T"]
+    assert not any(ok for text, ok in holds.items() if "received" in text)  # counts of a stopped run hold nothing
+    done = [{**r, "complete": True, "runtime_limited": False, "runtime_s": T} for r in rows]
+    holds = {text: ok for _, text, ok in embedded.shape(done, T)}
+    assert not holds["p̄=10 FC (waiting): runtime ≥ 1.8 T"] and holds["p̄=10 RC (waiting): runtime ≤ 1.15 T"]

@@ -38,6 +38,9 @@ from cosim.experiments.batch import fmt, markdown_table, run_batch
 SCENARIO = "parallel_parking_4"
 PROFILE = "paper_wifi"
 QUICK_DURATION_S = 1.0
+#: a run stops when its clock reaches this many T (scenario ``max_runtime_s``): the paper's longest row took
+#: 2.3 T, and a waiting run over a saturated channel may crawl for hours; such a row's runtime reads "≥ 5 T"
+RUNTIME_LIMIT_T = 5.0
 
 #: backend -> the scenario overrides that select it (applied after the case's own)
 BACKENDS: dict[str, list[str]] = {
@@ -56,7 +59,8 @@ PAPER = {
     (10, "RC (not waiting)"): (96.67, 199.91), (10, "RC (waiting)"): (98.33, 205.82),
 }
 COLUMNS = ["backend", "type", "p", "received_pct", "runtime_s", "paper_received_pct", "paper_runtime_s",
-           "complete", "bytes_per_message", "deadline_misses", "resends", "airtime_share", "final_cost", "error"]
+           "complete", "runtime_limited", "bytes_per_message", "deadline_misses", "resends", "airtime_share",
+           "final_cost", "error"]
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -78,7 +82,8 @@ def cases(base: dict, duration: float) -> list[tuple[str, dict]]:
     for iters in (3, 10):
         for codec, codec_doc in CODECS.items():
             for wait, policy in POLICIES.items():
-                doc = {**base, "duration_s": duration, "pacing": "realtime-wait", "network": network,
+                doc = {**base, "duration_s": duration, "max_runtime_s": RUNTIME_LIMIT_T * duration,
+                       "pacing": "realtime-wait", "network": network,
                        "codec": codec_doc, "policy": {"name": policy},
                        "controller": {**base.get("controller", {}), "iterations": iters}}
                 out.append((f"{iters}|{codec} ({wait})", doc))
@@ -135,35 +140,30 @@ def row(backend: str, label: str, sm: dict[str, Any]) -> dict[str, Any]:
         "resends": sum(a["resends"] for a in sm["agents"]),
         "airtime_share": None if share is None else round(share, 3),
         "final_cost": sm["final_cost"], "error": sm["error"] or "",
+        "runtime_limited": "RuntimeLimit" in (sm["error"] or ""),  # runtime_s is a lower bound
     }
 
 
 def shape(rows: list[dict], duration: float) -> list[tuple[str, str, bool]]:
     """Issue 9's expected shape, per backend: (backend, criterion, holds)."""
+    T = duration
+    criteria = [(3, kind, "received_pct", "received ≥ 97 %", lambda v: v >= 97.0)
+                for kind in ("FC (not waiting)", "FC (waiting)", "RC (not waiting)", "RC (waiting)")]
+    criteria += [(3, kind, "runtime_s", "runtime ≤ 1.05 T", lambda v: v <= 1.05 * T)
+                 for kind in ("FC (waiting)", "RC (waiting)")]
+    criteria += [(10, "FC (not waiting)", "received_pct", "received ≤ 5 %", lambda v: v <= 5.0),
+                 (10, "FC (waiting)", "runtime_s", "runtime ≥ 1.8 T", lambda v: v >= 1.8 * T),
+                 (10, "RC (not waiting)", "received_pct", "received ≥ 90 %", lambda v: v >= 90.0),
+                 (10, "RC (waiting)", "runtime_s", "runtime ≤ 1.15 T", lambda v: v <= 1.15 * T)]
     out = []
     for backend in dict.fromkeys(r["backend"] for r in rows):
         by = {(r["p"], r["type"]): r for r in rows if r["backend"] == backend}
-
-        def get(p: int, kind: str, key: str) -> Optional[float]:
+        for p, kind, key, text, test in criteria:
             r = by.get((p, kind))
-            return None if r is None else r[key]
-
-        checks = [(f"p̄=3 {kind}: received ≥ 97 %", get(3, kind, "received_pct"), lambda v: v >= 97.0)
-                  for kind in ("FC (not waiting)", "FC (waiting)", "RC (not waiting)", "RC (waiting)")]
-        checks += [(f"p̄=3 {kind}: runtime ≤ 1.05 T", get(3, kind, "runtime_s"), lambda v: v <= 1.05 * duration)
-                   for kind in ("FC (waiting)", "RC (waiting)")]
-        checks += [("p̄=10 FC (not waiting): received ≤ 5 %", get(10, "FC (not waiting)", "received_pct"),
-                    lambda v: v <= 5.0),
-                   ("p̄=10 FC (waiting): runtime ≥ 1.8 T", get(10, "FC (waiting)", "runtime_s"),
-                    lambda v: v >= 1.8 * duration),
-                   ("p̄=10 RC (not waiting): received ≥ 90 %", get(10, "RC (not waiting)", "received_pct"),
-                    lambda v: v >= 90.0),
-                   ("p̄=10 RC (waiting): runtime ≤ 1.15 T", get(10, "RC (waiting)", "runtime_s"),
-                    lambda v: v <= 1.15 * duration)]
-        # a run that failed holds no criterion (its runtime and counts stop where it gave up)
-        complete = {f"p̄={p} {kind}": by[p, kind]["complete"] for p, kind in by}
-        out += [(backend, text, value is not None and complete.get(text.split(":")[0], False) and test(value))
-                for text, value, test in checks]
+            # a run that failed holds no criterion (its runtime and counts stop where it gave up), except that
+            # one stopped at the runtime limit holds a lower bound on its runtime
+            counts = r is not None and (r["complete"] or (r["runtime_limited"] and text.startswith("runtime ≥")))
+            out.append((backend, f"p̄={p} {kind}: {text}", counts and test(r[key])))
     return out
 
 
@@ -171,9 +171,11 @@ def report(rows: list[dict], duration: float) -> str:
     head = (f"## Paper tables 3 and 4 over the `{PROFILE}` profile\n\n"
             f"Four robots parallel parking, T = {duration:g} s, simulator pacing `realtime-wait` (the paper's: "
             "never before every input). `runtime` is the emulated time (inproc) or the simulator's wall time "
-            "(dds). Paper: Schiz & Ebel, section 5.3, tables 3 (p̄ = 3) and 4 (p̄ = 10).\n\n")
+            f"(dds); a run stops at {RUNTIME_LIMIT_T:g} T (\"≥\": stopped there). Paper: Schiz & Ebel, section 5.3, "
+            "tables 3 (p̄ = 3) and 4 (p̄ = 10).\n\n")
     cells = [[r["backend"], r["type"], r["p"], r["bytes_per_message"], f"{r['received_pct']:.2f}",
-              f"{r['paper_received_pct']:.2f}", f"{r['runtime_s']:.2f}", f"{r['paper_runtime_s']:.2f}",
+              f"{r['paper_received_pct']:.2f}", ("≥ " if r["runtime_limited"] else "") + f"{r['runtime_s']:.2f}",
+              f"{r['paper_runtime_s']:.2f}",
               fmt(r["airtime_share"], ".2f"), r["deadline_misses"], r["resends"], fmt(r["final_cost"]),
               "yes" if r["complete"] else f"no: {r['error'][:90]}"] for r in rows]
     table = markdown_table(["backend", "type", "p̄", "bytes/msg", "received %", "paper %", "runtime, s",
@@ -193,6 +195,7 @@ def rows_of(path: Path) -> list[dict]:
     out = []
     for r in csv.DictReader(path.open()):
         out.append({**r, "p": int(r["p"]), "complete": r["complete"] == "True",
+                    "runtime_limited": r.get("runtime_limited") == "True",
                     **{k: float(r[k]) for k in ("received_pct", "runtime_s", "paper_received_pct",
                                                 "paper_runtime_s")},
                     **{k: int(r[k]) for k in ("bytes_per_message", "deadline_misses", "resends")},
