@@ -222,6 +222,7 @@ class CompiledCost:
         self._direction, self._trial, self._check = lib.dmpc_direction, lib.dmpc_trial, lib.dmpc_check
         self._z0 = np.zeros(3 * n)
         self._p = np.array(params, dtype=float)
+        self._scale = float(CostParameters.unpack(self._p, n).scale)  # read per step by the agent
         self._u = np.zeros((n, horizon, 2))
         self._J = np.zeros(1)
         self._g = np.zeros((n, horizon, 2))
@@ -249,7 +250,7 @@ class CompiledCost:
 
     @property
     def scale(self) -> float:
-        return float(self.parameters.scale)
+        return self._scale
 
     def set_state(self, z: np.ndarray) -> None:
         """Bind the measured formation state z(t), (N, 3)."""
@@ -300,6 +301,10 @@ class CompiledCost:
         if failed:
             raise CostError("evaluating an Armijo trial failed")
         return self._J.item()
+
+    def check_inputs(self) -> tuple[np.ndarray, np.ndarray]:
+        """The buffers :meth:`check` reads ũ (N, H, 2) and heard (N,) from, to be filled in place."""
+        return self._cand, self._heard
 
     def check(self, u: np.ndarray, cand: np.ndarray, heard: np.ndarray,
               w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -55,19 +55,19 @@ class DistributedOptimizer:
         self.view = np.zeros((self.n, self.horizon, 2))  # u^[p] of every robot, as seen here
         self.last_cost = np.nan  # scaled J̃ of the view after the latest update
         self._started = False
-        self._cand = np.zeros_like(self.view)
-        self._heard = np.zeros(self.n)
         self.cost.set_bounds(self.lower, self.upper)
+        self._cand, self._heard = self.cost.check_inputs()  # filled in place by update()
         self._w0 = np.full(self.n, 1.0 / self.n)
         p = self.cost.parameters
         self._rounding_per_metre = EPS * math.sqrt(p.scale * p.q[1])  # see _rounding_level
+        self._scale = self.cost.scale
         self._rounding = 0.0
 
     # -- time step -------------------------------------------------------------------------
     def start_step(self, z: np.ndarray) -> None:
         """Bind the measured state z(t) and warm-start the view (eq. 21)."""
         self.cost.set_state(z)
-        self._rounding = self._rounding_per_metre * float(np.max(np.abs(z)))
+        self._rounding = self._rounding_per_metre * float(np.abs(z).max())
         if not self._started:
             # u^[0](·|0) ≠ 0 helps convergence (paper section 3.2).
             self.view[:] = self.settings.initial_guess_fraction * self.upper
@@ -82,7 +82,7 @@ class DistributedOptimizer:
 
     def unscaled_cost(self) -> float:
         """J (eq. 12, without the solver scale) of the current view at the bound state."""
-        return self.last_cost / self.cost.scale
+        return self.last_cost / self._scale
 
     # -- one iteration ---------------------------------------------------------------------
     def propose(self) -> np.ndarray:

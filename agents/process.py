@@ -27,6 +27,7 @@ that fell behind jumps to the newest step whose poses are all in (counted).
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass, field
 from typing import Optional
@@ -147,7 +148,7 @@ class AgentLoop:
         reason = None
         if type(pose) is not Pose or not 0 <= pose.robot < self.agent.n:
             reason = "unknown_robot"
-        elif not all(np.isfinite((pose.x, pose.y, pose.theta))):
+        elif not (math.isfinite(pose.x) and math.isfinite(pose.y) and math.isfinite(pose.theta)):
             reason = "non_finite"
         elif pose.k >= k:
             step = self._poses.setdefault(pose.k, {})

@@ -99,8 +99,9 @@ class Codec(ABC):
         return np.asarray(code).astype(self.wire_dtype).tobytes()
 
     def bytes_to_code(self, data: bytes) -> np.ndarray:
-        """Inverse of :meth:`code_to_bytes`, as float64 values (length already checked)."""
-        return np.frombuffer(data, dtype=self.wire_dtype).astype(float)
+        """Inverse of :meth:`code_to_bytes`, as float64 values (length already checked); a float64
+        code is a read-only view of ``data``, not a copy."""
+        return np.frombuffer(data, dtype=self.wire_dtype).astype(float, copy=False)
 
     def unpack(self, codec: int, model: int, data: bytes) -> np.ndarray:
         """Decoded candidate (H, 2) from a message's codec id, model fingerprint and code bytes,
