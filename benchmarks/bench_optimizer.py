@@ -3,7 +3,8 @@
 Baseline, in the same run: today's code path before the faster controller (issue 10,
 item 6) -- the iteration as it was (``LegacyOptimizer``, an Armijo search bounded only
 by ``max_backtracks``) over the cost layer as it was (``LegacyCost``) -- and, for the
-agent-iteration, a plain CasADi ``Function`` call instead of the compiled C.
+agent-iteration, a plain CasADi ``Function`` call instead of the compiled C. Beside
+them, the compiled calls of one agent-iteration alone: the floor under any Python layer.
 The machine may be loaded: every figure is the best of several repeats, the
 agent-iteration is timed on this process's CPU time, the closed loop both ways, and
 the ratio of old to new is printed beside it.
@@ -184,6 +185,28 @@ def per_iteration(opt_cls, cost_cls, n: int, count: int, repeats: int) -> float:
     return best
 
 
+def compiled_calls(n: int, count: int, repeats: int) -> float:
+    """Best-of-repeats seconds of the compiled calls of one agent-iteration alone (direction, one
+    Armijo trial, the convex-like check; pre-bound ctypes, no Python around them): the floor under
+    :func:`per_iteration` that no change to the Python layer can go below."""
+    task = FormationTask((0.0, 0.0, 0.0), circle_offsets(n))
+    cost = CompiledCost(n, CTRL.horizon, CTRL.dt, CTRL.cost_variant, task.cost_parameters(Weights(), CTRL.cost_scale))
+    opt = DistributedOptimizer(0, n, cost, CTRL)
+    rng = np.random.default_rng(n)
+    opt.start_step(np.column_stack([rng.uniform(-5, 5, (n, 2)), rng.uniform(-3, 3, n)]))
+    opt.update({j: opt.view[j] + 0.001 for j in range(n)})  # fills the check's inputs
+    calls = [(cost._direction, cost._args_direction), (cost._trial, cost._args_trial),
+             (cost._check, cost._args_check)]
+    best = np.inf
+    for _ in range(repeats):
+        t = time.process_time()
+        for _ in range(count):
+            for f, args in calls:
+                f(*args)
+        best = min(best, (time.process_time() - t) / count)
+    return best
+
+
 @contextlib.contextmanager
 def code_path(name: str):
     """Build the scenario's agents with the named optimizer and cost classes."""
@@ -263,13 +286,15 @@ def main() -> None:
     if args.worker:
         return worker(args.repeats)
     print(f"agent-iteration (gradient + Armijo + convex-like check), H = 20, best of {args.repeats}")
-    print(f"{'N':>3} {'new':>10} {'old':>10} {'old/new':>8} {'CasADi Function':>16}")
+    print(f"{'N':>3} {'new':>10} {'old':>10} {'old/new':>8} {'CasADi Function':>16} {'C calls alone':>14}")
     for n in (2, 4, 6):
         fast = per_iteration(*PATHS["new"], n, 2000, args.repeats)
         old = per_iteration(*PATHS["old"], n, 2000, args.repeats)
         slow = per_iteration(LegacyOptimizer, CasadiFunctionCost, n, 100, 2)
+        floor = compiled_calls(n, 2000, args.repeats)
         bar = f"  standard ≤ 25 µs: {verdict(fast <= 25e-6)}" if n == 2 else ""
-        print(f"{n:>3} {fast * 1e6:>8.1f}µs {old * 1e6:>8.1f}µs {old / fast:>7.2f}x {slow * 1e6:>14.0f}µs{bar}")
+        print(f"{n:>3} {fast * 1e6:>8.1f}µs {old * 1e6:>8.1f}µs {old / fast:>7.2f}x {slow * 1e6:>14.0f}µs "
+              f"{floor * 1e6:>12.1f}µs{bar}")
     print(f"closed loop, inproc, exact plant (best of {args.repeats}, the code paths interleaved; "
           f"'{BASELINE}': that commit's tree, in a child process)")
     base = baseline_loops(BASELINE, args.repeats)
