@@ -160,7 +160,7 @@ class DistributedOptimizer:
             worst = int(ranked.argmax())
             ranked[worst] = -np.inf
             w[worst] = 0.0
-            w /= w.sum()
+            w /= np.add.reduce(w)  # w.sum() without its Python wrapper
             self.stats.eliminations += 1
             if left == 1:
                 return w, float(j_single[w.argmax()])
