@@ -40,6 +40,14 @@ BOUNDS_SLACK = 0.5
 #: np.any without its Python wrappers (a few µs per received sample)
 _any = np.logical_or.reduce
 
+#: candidates admitted by any gate of this process, per (codec, bounds), by their code bytes:
+#: on the in-process engine all N - 1 peers receive the same bytes, and decoding and checking
+#: them once instead of N - 1 times was a fifth of an N = 6 closed loop. The arrays are
+#: read-only, as they are shared; a codec decodes equal bytes to equal values.
+_ADMITTED: dict[tuple, dict[bytes, np.ndarray]] = {}
+#: codes kept per (codec, bounds) before the table starts afresh (a run uses each code once per step)
+ADMITTED_MAX = 4096
+
 REASONS = ("malformed", "unknown_sender", "implausible_step", "replay", "codec", "length", "non_finite",
            "out_of_bounds", "conflict")
 
@@ -54,6 +62,8 @@ class Gate:
         self._lo = np.broadcast_to(np.asarray(lower, dtype=float) - BOUNDS_SLACK * width, shape).copy()
         self._hi = np.broadcast_to(np.asarray(upper, dtype=float) + BOUNDS_SLACK * width, shape).copy()
         self.decoded: dict[tuple[int, int, int], tuple[bytes, np.ndarray]] = {}
+        self._wire = (codec.wire_id, codec.fingerprint)
+        self._admitted = _ADMITTED.setdefault((type(codec), codec.id, self._lo.tobytes(), self._hi.tobytes()), {})
         self.rejected: Counter = Counter()
         self.duplicates = 0
 
@@ -86,14 +96,27 @@ class Gate:
                 self.duplicates += 1
                 return "duplicate"
             return "conflict"
+        u = self._admitted.get(m.code) if (m.codec, m.model) == self._wire else None
+        if u is None:
+            u = self._decode(m)
+            if type(u) is str:
+                return u
+        self.decoded[key] = (m.code, u)
+        return None
+
+    def _decode(self, m: Candidate) -> np.ndarray | str:
+        """The decoded candidate of a message not admitted before, or why it is refused."""
         try:
             u = self.codec.unpack(m.codec, m.model, m.code)
         except CodecError as err:
             return _codec_reason(err)
         if _any(u < self._lo, None) or _any(u > self._hi, None):
             return "out_of_bounds"
-        self.decoded[key] = (m.code, u)
-        return None
+        u.flags.writeable = False
+        if len(self._admitted) >= ADMITTED_MAX:
+            self._admitted.clear()
+        self._admitted[m.code] = u
+        return u
 
     def _forget(self, k_now: int) -> None:
         for key in [key for key in self.decoded if key[1] < k_now - 1]:

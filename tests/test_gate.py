@@ -67,6 +67,19 @@ def test_each_kind_of_bad_sample_is_refused_and_counted_by_reason(msg, reason):
     assert g.rejected == {reason: 1}
 
 
+def test_peers_decode_equal_bytes_once_and_still_check_the_codec_of_each_message():
+    """The N - 1 receivers of a candidate in one process share its decoding (agents.gate._ADMITTED)."""
+    u = np.random.default_rng(3).uniform(-0.3, 0.3, (H, 2))
+    first, second = gate(i=0), gate(i=2)
+    msg = cand(1, u=u)
+    assert first.admit([msg], k_now=5) == [msg] and second.admit([msg], k_now=5) == [msg]
+    shared = first.trajectory(msg)
+    assert second.trajectory(msg) is shared and np.array_equal(shared, u)
+    assert not shared.flags.writeable  # one array for every receiver: nobody may change it
+    other_model = dataclasses.replace(msg, p=1, model=msg.model ^ 1)
+    assert second.admit([other_model], k_now=5) == [] and second.rejected == {"codec": 1}
+
+
 def test_a_different_copy_of_an_admitted_candidate_is_a_conflict():
     """Two publishers claiming one (sender, k, p): only a stranger on the domain does that."""
     g = gate()
