@@ -40,12 +40,7 @@ BOUNDS_SLACK = 0.5
 #: np.any without its Python wrappers (a few µs per received sample)
 _any = np.logical_or.reduce
 
-#: candidates admitted by any gate of this process, per (codec, bounds), by their code bytes:
-#: on the in-process engine all N - 1 peers receive the same bytes, and decoding and checking
-#: them once instead of N - 1 times was a fifth of an N = 6 closed loop. The arrays are
-#: read-only, as they are shared; a codec decodes equal bytes to equal values.
-_ADMITTED: dict[tuple, dict[bytes, np.ndarray]] = {}
-#: codes kept per (codec, bounds) before the table starts afresh (a run uses each code once per step)
+#: codes kept per (codec, bounds) in a shared table before it starts afresh (a run uses each once)
 ADMITTED_MAX = 4096
 
 REASONS = ("malformed", "unknown_sender", "implausible_step", "replay", "codec", "length", "non_finite",
@@ -63,9 +58,22 @@ class Gate:
         self._hi = np.broadcast_to(np.asarray(upper, dtype=float) + BOUNDS_SLACK * width, shape).copy()
         self.decoded: dict[tuple[int, int, int], tuple[bytes, np.ndarray]] = {}
         self._wire = (codec.wire_id, codec.fingerprint)
-        self._admitted = _ADMITTED.setdefault((type(codec), codec.id, self._lo.tobytes(), self._hi.tobytes()), {})
+        self._admitted: dict[bytes, np.ndarray] | None = None  # see share_decoding
         self.rejected: Counter = Counter()
         self.duplicates = 0
+
+    def share_decoding(self, table: dict) -> None:
+        """Share admitted candidates with the other gates of ``table`` (one run's, in one process).
+
+        On the in-process engine all N - 1 peers receive the same bytes of a candidate, and
+        decoding and checking them once instead of N - 1 times was a fifth of an N = 6 closed
+        loop. Admitted codes are kept per (codec, bounds) by their bytes, read-only as they are
+        shared (a codec decodes equal bytes to equal values); a message takes its candidate from
+        there only if it carries this codec's octet and model fingerprint, and anything else goes
+        the full way, so every refusal and its reason stay as they were.
+        """
+        self._admitted = table.setdefault((type(self.codec), self.codec.id, self._lo.tobytes(), self._hi.tobytes()),
+                                          {})
 
     def admit(self, msgs: Iterable[Any], k_now: int) -> list[Candidate]:
         """The valid candidates of ``msgs`` (this agent is at step ``k_now``), in order."""
@@ -96,7 +104,8 @@ class Gate:
                 self.duplicates += 1
                 return "duplicate"
             return "conflict"
-        u = self._admitted.get(m.code) if (m.codec, m.model) == self._wire else None
+        shared = self._admitted
+        u = shared.get(m.code) if shared is not None and (m.codec, m.model) == self._wire else None
         if u is None:
             u = self._decode(m)
             if type(u) is str:
@@ -112,10 +121,12 @@ class Gate:
             return _codec_reason(err)
         if _any(u < self._lo, None) or _any(u > self._hi, None):
             return "out_of_bounds"
-        u.flags.writeable = False
-        if len(self._admitted) >= ADMITTED_MAX:
-            self._admitted.clear()
-        self._admitted[m.code] = u
+        shared = self._admitted
+        if shared is not None:
+            u.flags.writeable = False
+            if len(shared) >= ADMITTED_MAX:
+                shared.clear()
+            shared[m.code] = u
         return u
 
     def _forget(self, k_now: int) -> None:

@@ -68,9 +68,11 @@ def test_each_kind_of_bad_sample_is_refused_and_counted_by_reason(msg, reason):
 
 
 def test_peers_decode_equal_bytes_once_and_still_check_the_codec_of_each_message():
-    """The N - 1 receivers of a candidate in one process share its decoding (agents.gate._ADMITTED)."""
+    """The N - 1 receivers of a candidate in one run of the in-process engine share its decoding."""
     u = np.random.default_rng(3).uniform(-0.3, 0.3, (H, 2))
-    first, second = gate(i=0), gate(i=2)
+    first, second, table = gate(i=0), gate(i=2), {}
+    first.share_decoding(table)
+    second.share_decoding(table)
     msg = cand(1, u=u)
     assert first.admit([msg], k_now=5) == [msg] and second.admit([msg], k_now=5) == [msg]
     shared = first.trajectory(msg)
