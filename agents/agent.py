@@ -107,6 +107,6 @@ class Agent:
 
     def finish_step(self) -> Input:
         """Applied input u_i(k|k) with the agent's own view of the (unscaled) cost."""
-        v, omega = self.opt.applied_input()
-        return Input(robot=self.i, k=self.k, v=float(v), omega=float(omega),
+        v, omega = self.opt.applied_input().tolist()
+        return Input(robot=self.i, k=self.k, v=v, omega=omega,
                      cost=float(self.opt.unscaled_cost()))

@@ -67,7 +67,7 @@ class DistributedOptimizer:
     def start_step(self, z: np.ndarray) -> None:
         """Bind the measured state z(t) and warm-start the view (eq. 21)."""
         self.cost.set_state(z)
-        self._rounding = self._rounding_per_metre * float(np.abs(z).max())
+        self._rounding = self._rounding_per_metre * float(np.maximum.reduce(np.abs(z), None))  # max |z|
         if not self._started:
             # u^[0](·|0) ≠ 0 helps convergence (paper section 3.2).
             self.view[:] = self.settings.initial_guess_fraction * self.upper
