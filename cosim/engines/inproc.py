@@ -42,9 +42,10 @@ def run_inproc(s: Scenario, progress: Optional[Progress] = None, tap: Optional[T
     if tap is not None:
         bus.taps.append(lambda topic, src, msg: tap(msg) if topic == "candidate" else None)
     loops = [make_agent_loop(s, i, bus.clock) for i in range(s.n)]
-    decoded: dict = {}  # this run's: the peers of a candidate decode its bytes once
-    for lp in loops:
-        lp.agent.gate.share_decoding(decoded)
+    if s.n > 2:  # the N - 1 peers of a candidate decode its bytes once (with one peer: nothing to share)
+        decoded: dict = {}  # this run's
+        for lp in loops:
+            lp.agent.gate.share_decoding(decoded)
     plant = make_plant(s.plant, initial_poses(s), s.controller.dt)
     sim = make_simulator(s, plant, bus.clock, on_step=progress)
     for i, lp in enumerate(loops):
