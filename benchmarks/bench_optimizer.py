@@ -12,11 +12,15 @@ Standards (issue 10): ≤ 25 µs per agent-iteration at N = 2; closed loop ≥ 1
 time for the N = 2 paper example inproc, ≥ 250x for N = 6.
 
 The closed loop is also measured on the tree as it was before the faster loop
-around the optimizer (gate, policies, codec, bus: :data:`BASELINE`), extracted with
-``git archive`` into a temporary directory and run by this script in a child process
-(``--worker``) in the same run.
+around the optimizer (gate, policies, codec, bus: :data:`BASELINE`) and before the
+second round of it (CSE, fewer copies, shared decoding: :data:`BEFORE`), each extracted
+with ``git archive`` into a temporary directory and run by this script in a child
+process (``--worker``), by turns with this tree's repeats, so that a loaded machine's
+swings hit every tree alike.
 
-    .venv/bin/python benchmarks/bench_optimizer.py [--repeats R]
+    PYTHONPATH=. .venv/bin/python benchmarks/bench_optimizer.py [--repeats R]
+
+(PYTHONPATH: this tree's packages, also from a git worktree beside the installed one.)
 """
 
 from __future__ import annotations
@@ -47,6 +51,8 @@ CTRL = ControllerSettings()
 ROOT = Path(__file__).resolve().parents[1]
 #: main before the faster closed loop (gate, policies, codec, bus), with the faster optimizer already in
 BASELINE = "4b82dfb"
+#: main before the second round (issue 10, item 6): CSE in every compiled function, fewer copies, shared decoding
+BEFORE = "e1bfe64"
 
 
 class LegacyCost(CompiledCost):
@@ -218,14 +224,14 @@ def code_path(name: str):
         cosim.wiring.DistributedOptimizer, cosim.wiring.CompiledCost = saved
 
 
-def closed_loop(s, repeats: int, paths=tuple(PATHS)) -> dict[str, tuple[float, float, float]]:
+def closed_loop(s, repeats: int, paths=tuple(PATHS), warm: bool = True) -> dict[str, tuple[float, float, float]]:
     """Per code path: best real-time factor (wall clock, CPU time) of interleaved repeats, final cost.
 
     The CPU-time factor (T over this process's CPU time) leaves out the time other
     processes of a loaded machine take from this one.
     """
     wall, cpu, final = {k: 0.0 for k in paths}, {k: 0.0 for k in paths}, {}
-    for name in paths:
+    for name in paths if warm else ():
         with code_path(name):
             run_inproc(s)  # warm: compile/load the cost
     for _ in range(repeats):
@@ -295,18 +301,32 @@ def main() -> None:
         bar = f"  standard ≤ 25 µs: {verdict(fast <= 25e-6)}" if n == 2 else ""
         print(f"{n:>3} {fast * 1e6:>8.1f}µs {old * 1e6:>8.1f}µs {old / fast:>7.2f}x {slow * 1e6:>14.0f}µs "
               f"{floor * 1e6:>12.1f}µs{bar}")
-    print(f"closed loop, inproc, exact plant (best of {args.repeats}, the code paths interleaved; "
-          f"'{BASELINE}': that commit's tree, in a child process)")
-    base = baseline_loops(BASELINE, args.repeats)
-    for label, s, bar in scenarios():
-        res = closed_loop(s, args.repeats)
-        (new, new_cpu, cost_new, run_new), (old, old_cpu, cost_old, _) = res["new"], res["old"]
-        b_wall, b_cpu, b_cost, run_base = base[label]
-        print(f"  {label}: new {new:7.1f}x, old {old:7.1f}x, {BASELINE} {b_wall:7.1f}x real time "
-              f"({new / old:.2f}x, {new / b_wall:.2f}x); on CPU time new {new_cpu:7.1f}x, old {old_cpu:7.1f}x, "
-              f"{BASELINE} {b_cpu:7.1f}x ({new_cpu / old_cpu:.2f}x, {new_cpu / b_cpu:.2f}x)   "
-              f"standard ≥ {bar}x: {verdict(new >= bar)}   final cost new {cost_new:.3g}, old {cost_old:.3g}, "
-              f"{BASELINE} {b_cost:.3g}; run bit for bit equal to {BASELINE}'s: {run_new == run_base}")
+    cases, revs = scenarios(), (BASELINE, BEFORE)
+    print(f"closed loop, inproc, exact plant (best of {args.repeats}; the code paths interleaved, and by turns "
+          f"with the trees of {' and '.join(revs)} in child processes)")
+    figs: dict[tuple[str, str], tuple] = {}  # (code path or commit, scenario) -> wall, CPU, final cost, digest
+    for r in range(args.repeats):
+        for rev in revs:
+            for label, fig in baseline_loops(rev, 1).items():
+                figs[rev, label] = faster(figs.get((rev, label)), fig)
+        for label, s, _ in cases:
+            for name, fig in closed_loop(s, 1, warm=r == 0).items():
+                figs[name, label] = faster(figs.get((name, label)), fig)
+    for label, _, bar in cases:
+        new, old = figs["new", label], figs["old", label]
+        others = [("old", old)] + [(rev, figs[rev, label]) for rev in revs]
+        print(f"  {label}: new {new[0]:7.1f}x real time, " + ", ".join(
+            f"{name} {f[0]:7.1f}x ({new[0] / f[0]:.2f}x)" for name, f in others)
+            + f"; on CPU time new {new[1]:7.1f}x, " + ", ".join(
+            f"{name} {f[1]:7.1f}x ({new[1] / f[1]:.2f}x)" for name, f in others)
+            + f"   standard ≥ {bar}x: {verdict(new[0] >= bar)}")
+        print(f"      final cost new {new[2]:.3g}, " + ", ".join(f"{name} {f[2]:.3g}" for name, f in others)
+              + "; run bit for bit equal to " + ", ".join(f"{rev}'s: {new[3] == figs[rev, label][3]}" for rev in revs))
+
+
+def faster(a: tuple | None, b: tuple) -> tuple:
+    """Two figures (wall factor, CPU factor, final cost, digest) of one run merged: the best factors."""
+    return b if a is None else (max(a[0], b[0]), max(a[1], b[1]), *b[2:])
 
 
 if __name__ == "__main__":
