@@ -16,7 +16,8 @@ around the optimizer (gate, policies, codec, bus: :data:`BASELINE`) and before t
 second round of it (CSE, fewer copies, shared decoding: :data:`BEFORE`), each extracted
 with ``git archive`` into a temporary directory and run by this script in a child
 process (``--worker``), by turns with this tree's repeats, so that a loaded machine's
-swings hit every tree alike.
+swings hit every tree alike; this tree is run in such a child process too, since a fresh
+process and this long-lived one need not run the same code equally fast.
 
     PYTHONPATH=. .venv/bin/python benchmarks/bench_optimizer.py [--repeats R]
 
@@ -275,8 +276,13 @@ def baseline_loops(rev: str, repeats: int) -> dict[str, list[float]]:
         os.symlink("../configs", Path(tmp) / "cosim" / "configs")  # shipped scenarios by name
         script = Path(tmp) / "benchmarks" / "bench_optimizer_worker.py"
         script.write_text(Path(__file__).read_text())
-        out = subprocess.run([sys.executable, str(script), "--worker", "--repeats", str(repeats)], cwd=tmp,
-                             env={**os.environ, "PYTHONPATH": tmp}, check=True, capture_output=True, text=True)
+        return tree_loops(Path(tmp), script, repeats)
+
+
+def tree_loops(root: Path, script: Path, repeats: int) -> dict[str, list[float]]:
+    """The closed-loop figures of the tree at ``root`` (``script``: this one, placed in it), in a child process."""
+    out = subprocess.run([sys.executable, str(script), "--worker", "--repeats", str(repeats)], cwd=root,
+                         env={**os.environ, "PYTHONPATH": str(root)}, check=True, capture_output=True, text=True)
     return json.loads(out.stdout.splitlines()[-1])
 
 
@@ -309,6 +315,8 @@ def main() -> None:
         for rev in revs:
             for label, fig in baseline_loops(rev, 1).items():
                 figs[rev, label] = faster(figs.get((rev, label)), fig)
+        for label, fig in tree_loops(ROOT, Path(__file__), 1).items():  # like them: a fresh process
+            figs["child", label] = faster(figs.get(("child", label)), fig)
         for label, s, _ in cases:
             for name, fig in closed_loop(s, 1, warm=r == 0).items():
                 figs[name, label] = faster(figs.get((name, label)), fig)
@@ -320,6 +328,9 @@ def main() -> None:
             + f"; on CPU time new {new[1]:7.1f}x, " + ", ".join(
             f"{name} {f[1]:7.1f}x ({new[1] / f[1]:.2f}x)" for name, f in others)
             + f"   standard ≥ {bar}x: {verdict(new[0] >= bar)}")
+        child = figs["child", label]
+        print(f"      in child processes alike, on CPU time: this tree {child[1]:7.1f}x, " + ", ".join(
+            f"{rev} {figs[rev, label][1]:7.1f}x ({child[1] / figs[rev, label][1]:.2f}x)" for rev in revs))
         print(f"      final cost new {new[2]:.3g}, " + ", ".join(f"{name} {f[2]:.3g}" for name, f in others)
               + "; run bit for bit equal to " + ", ".join(f"{rev}'s: {new[3] == figs[rev, label][3]}" for rev in revs))
 
