@@ -27,7 +27,7 @@ from agents.formation import CostParameters, predict, trajectory_cost
 from dmpc.errors import RunError
 
 # Bump when the generated code changes meaning, so stale caches are not reused.
-_CODEGEN_VERSION = "7"
+_CODEGEN_VERSION = "6"
 
 _WRAPPER = r"""
 /* Flat-pointer entry points so ctypes needs no pointer arrays per call. */
@@ -135,23 +135,20 @@ def _functions(n: int, horizon: int, dt: float, variant: str) -> tuple[ca.Functi
     block = [slice(2 * horizon * i, 2 * horizon * (i + 1)) for i in range(n)]
     slopes = ca.vertcat(*[ca.dot(grad[b], step[b]) for b in block])
     stepped_all = u + _per_robot(a, n, horizon) * nu
-    costs = ca.vertcat(*singles, new)
+    costs = ca.cse(ca.vertcat(*singles, new))
     cand, heard = ca.SX.sym("cand", 2 * n * horizon), ca.SX.sym("heard", n)
     clipped = ca.fmin(ca.fmax(cand, ca.repmat(lo, n * horizon, 1)), ca.repmat(hi, n * horizon, 1))
     recovered = (clipped - u) * n * _per_robot(heard, n, horizon)
-    functions = (
-        ("cost", [z0, u, p], [J]),
-        ("cost_grad", [z0, u, p], [J, grad]),
-        ("convex", [z0, u, gamma, w, p], [costs]),
-        ("check", [z0, u, cand, heard, w, p, lo, hi],
-         [recovered, ca.substitute(costs, gamma, recovered), u + _per_robot(w, n, horizon) * recovered]),
-        ("direction", [z0, u, p, lo, hi], [J, step, slopes]),
-        ("trial", [z0, u, nu, a, p], [ca.substitute(J, u, stepped_all)]),
+    return (
+        ca.Function("cost", [z0, u, p], [J]),
+        ca.Function("cost_grad", [z0, u, p], [J, ca.gradient(J, u)]),
+        # the N + 1 costs share sub-expressions that only CSE finds (~25 % fewer instructions)
+        ca.Function("convex", [z0, u, gamma, w, p], [costs]),
+        ca.Function("check", [z0, u, cand, heard, w, p, lo, hi],
+                    [recovered, ca.substitute(costs, gamma, recovered), u + _per_robot(w, n, horizon) * recovered]),
+        ca.Function("direction", [z0, u, p, lo, hi], [J, step, slopes]),
+        ca.Function("trial", [z0, u, nu, a, p], [ca.substitute(J, u, stepped_all)]),
     )
-    # CSE finds what the graph repeats: sin/cos(θ̂_d) in every stage, and the sin/cos of the
-    # prediction that the gradient builds anew (direction: 196 -> 82 of them at N = 2);
-    # merging equal nodes does not change a single result
-    return tuple(ca.Function(name, args, ca.cse(outs)) for name, args, outs in functions)
 
 
 def build_library(n: int, horizon: int, dt: float, variant: str) -> Path:
