@@ -13,7 +13,7 @@ time for the N = 2 paper example inproc, ≥ 250x for N = 6.
 
 The closed loop is also measured on the tree as it was before the faster loop
 around the optimizer (gate, policies, codec, bus: :data:`BASELINE`) and before the
-second round of it (CSE, fewer copies, shared decoding: :data:`BEFORE`), each extracted
+second round of it (fewer copies, shared decoding: :data:`BEFORE`), each extracted
 with ``git archive`` into a temporary directory and run by this script in a child
 process (``--worker``), by turns with this tree's repeats, so that a loaded machine's
 swings hit every tree alike; this tree is run in such a child process too, since a fresh
@@ -52,7 +52,7 @@ CTRL = ControllerSettings()
 ROOT = Path(__file__).resolve().parents[1]
 #: main before the faster closed loop (gate, policies, codec, bus), with the faster optimizer already in
 BASELINE = "4b82dfb"
-#: main before the second round (issue 10, item 6): CSE in every compiled function, fewer copies, shared decoding
+#: main before the second round (issue 10, item 6): fewer copies and wrappers, shared decoding
 BEFORE = "e1bfe64"
 
 
