@@ -3,7 +3,8 @@
 Baseline, in the same run: today's code path before the faster controller (issue 10,
 item 6) -- the iteration as it was (``LegacyOptimizer``, an Armijo search bounded only
 by ``max_backtracks``) over the cost layer as it was (``LegacyCost``) -- and, for the
-agent-iteration, a plain CasADi ``Function`` call instead of the compiled C.
+agent-iteration, a plain CasADi ``Function`` call instead of the compiled C. Beside
+them, the compiled calls of one agent-iteration alone: the floor under any Python layer.
 The machine may be loaded: every figure is the best of several repeats, the
 agent-iteration is timed on this process's CPU time, the closed loop both ways, and
 the ratio of old to new is printed beside it.
@@ -11,11 +12,16 @@ Standards (issue 10): ≤ 25 µs per agent-iteration at N = 2; closed loop ≥ 1
 time for the N = 2 paper example inproc, ≥ 250x for N = 6.
 
 The closed loop is also measured on the tree as it was before the faster loop
-around the optimizer (gate, policies, codec, bus: :data:`BASELINE`), extracted with
-``git archive`` into a temporary directory and run by this script in a child process
-(``--worker``) in the same run.
+around the optimizer (gate, policies, codec, bus: :data:`BASELINE`) and before the
+second round of it (fewer copies, shared decoding: :data:`BEFORE`), each extracted
+with ``git archive`` into a temporary directory and run by this script in a child
+process (``--worker``), by turns with this tree's repeats, so that a loaded machine's
+swings hit every tree alike; this tree is run in such a child process too, since a fresh
+process and this long-lived one need not run the same code equally fast.
 
-    .venv/bin/python benchmarks/bench_optimizer.py [--repeats R]
+    PYTHONPATH=. .venv/bin/python benchmarks/bench_optimizer.py [--repeats R]
+
+(PYTHONPATH: this tree's packages, also from a git worktree beside the installed one.)
 """
 
 from __future__ import annotations
@@ -46,6 +52,8 @@ CTRL = ControllerSettings()
 ROOT = Path(__file__).resolve().parents[1]
 #: main before the faster closed loop (gate, policies, codec, bus), with the faster optimizer already in
 BASELINE = "4b82dfb"
+#: main before the second round (issue 10, item 6): fewer copies and wrappers, shared decoding
+BEFORE = "e1bfe64"
 
 
 class LegacyCost(CompiledCost):
@@ -184,6 +192,28 @@ def per_iteration(opt_cls, cost_cls, n: int, count: int, repeats: int) -> float:
     return best
 
 
+def compiled_calls(n: int, count: int, repeats: int) -> float:
+    """Best-of-repeats seconds of the compiled calls of one agent-iteration alone (direction, one
+    Armijo trial, the convex-like check; pre-bound ctypes, no Python around them): the floor under
+    :func:`per_iteration` that no change to the Python layer can go below."""
+    task = FormationTask((0.0, 0.0, 0.0), circle_offsets(n))
+    cost = CompiledCost(n, CTRL.horizon, CTRL.dt, CTRL.cost_variant, task.cost_parameters(Weights(), CTRL.cost_scale))
+    opt = DistributedOptimizer(0, n, cost, CTRL)
+    rng = np.random.default_rng(n)
+    opt.start_step(np.column_stack([rng.uniform(-5, 5, (n, 2)), rng.uniform(-3, 3, n)]))
+    opt.update({j: opt.view[j] + 0.001 for j in range(n)})  # fills the check's inputs
+    calls = [(cost._direction, cost._args_direction), (cost._trial, cost._args_trial),
+             (cost._check, cost._args_check)]
+    best = np.inf
+    for _ in range(repeats):
+        t = time.process_time()
+        for _ in range(count):
+            for f, args in calls:
+                f(*args)
+        best = min(best, (time.process_time() - t) / count)
+    return best
+
+
 @contextlib.contextmanager
 def code_path(name: str):
     """Build the scenario's agents with the named optimizer and cost classes."""
@@ -195,14 +225,14 @@ def code_path(name: str):
         cosim.wiring.DistributedOptimizer, cosim.wiring.CompiledCost = saved
 
 
-def closed_loop(s, repeats: int, paths=tuple(PATHS)) -> dict[str, tuple[float, float, float]]:
+def closed_loop(s, repeats: int, paths=tuple(PATHS), warm: bool = True) -> dict[str, tuple[float, float, float]]:
     """Per code path: best real-time factor (wall clock, CPU time) of interleaved repeats, final cost.
 
     The CPU-time factor (T over this process's CPU time) leaves out the time other
     processes of a loaded machine take from this one.
     """
     wall, cpu, final = {k: 0.0 for k in paths}, {k: 0.0 for k in paths}, {}
-    for name in paths:
+    for name in paths if warm else ():
         with code_path(name):
             run_inproc(s)  # warm: compile/load the cost
     for _ in range(repeats):
@@ -246,8 +276,13 @@ def baseline_loops(rev: str, repeats: int) -> dict[str, list[float]]:
         os.symlink("../configs", Path(tmp) / "cosim" / "configs")  # shipped scenarios by name
         script = Path(tmp) / "benchmarks" / "bench_optimizer_worker.py"
         script.write_text(Path(__file__).read_text())
-        out = subprocess.run([sys.executable, str(script), "--worker", "--repeats", str(repeats)], cwd=tmp,
-                             env={**os.environ, "PYTHONPATH": tmp}, check=True, capture_output=True, text=True)
+        return tree_loops(Path(tmp), script, repeats)
+
+
+def tree_loops(root: Path, script: Path, repeats: int) -> dict[str, list[float]]:
+    """The closed-loop figures of the tree at ``root`` (``script``: this one, placed in it), in a child process."""
+    out = subprocess.run([sys.executable, str(script), "--worker", "--repeats", str(repeats)], cwd=root,
+                         env={**os.environ, "PYTHONPATH": str(root)}, check=True, capture_output=True, text=True)
     return json.loads(out.stdout.splitlines()[-1])
 
 
@@ -263,25 +298,46 @@ def main() -> None:
     if args.worker:
         return worker(args.repeats)
     print(f"agent-iteration (gradient + Armijo + convex-like check), H = 20, best of {args.repeats}")
-    print(f"{'N':>3} {'new':>10} {'old':>10} {'old/new':>8} {'CasADi Function':>16}")
+    print(f"{'N':>3} {'new':>10} {'old':>10} {'old/new':>8} {'CasADi Function':>16} {'C calls alone':>14}")
     for n in (2, 4, 6):
         fast = per_iteration(*PATHS["new"], n, 2000, args.repeats)
         old = per_iteration(*PATHS["old"], n, 2000, args.repeats)
         slow = per_iteration(LegacyOptimizer, CasadiFunctionCost, n, 100, 2)
+        floor = compiled_calls(n, 2000, args.repeats)
         bar = f"  standard ≤ 25 µs: {verdict(fast <= 25e-6)}" if n == 2 else ""
-        print(f"{n:>3} {fast * 1e6:>8.1f}µs {old * 1e6:>8.1f}µs {old / fast:>7.2f}x {slow * 1e6:>14.0f}µs{bar}")
-    print(f"closed loop, inproc, exact plant (best of {args.repeats}, the code paths interleaved; "
-          f"'{BASELINE}': that commit's tree, in a child process)")
-    base = baseline_loops(BASELINE, args.repeats)
-    for label, s, bar in scenarios():
-        res = closed_loop(s, args.repeats)
-        (new, new_cpu, cost_new, run_new), (old, old_cpu, cost_old, _) = res["new"], res["old"]
-        b_wall, b_cpu, b_cost, run_base = base[label]
-        print(f"  {label}: new {new:7.1f}x, old {old:7.1f}x, {BASELINE} {b_wall:7.1f}x real time "
-              f"({new / old:.2f}x, {new / b_wall:.2f}x); on CPU time new {new_cpu:7.1f}x, old {old_cpu:7.1f}x, "
-              f"{BASELINE} {b_cpu:7.1f}x ({new_cpu / old_cpu:.2f}x, {new_cpu / b_cpu:.2f}x)   "
-              f"standard ≥ {bar}x: {verdict(new >= bar)}   final cost new {cost_new:.3g}, old {cost_old:.3g}, "
-              f"{BASELINE} {b_cost:.3g}; run bit for bit equal to {BASELINE}'s: {run_new == run_base}")
+        print(f"{n:>3} {fast * 1e6:>8.1f}µs {old * 1e6:>8.1f}µs {old / fast:>7.2f}x {slow * 1e6:>14.0f}µs "
+              f"{floor * 1e6:>12.1f}µs{bar}")
+    cases, revs = scenarios(), (BASELINE, BEFORE)
+    print(f"closed loop, inproc, exact plant (best of {args.repeats}; the code paths interleaved, and by turns "
+          f"with the trees of {' and '.join(revs)} in child processes)")
+    figs: dict[tuple[str, str], tuple] = {}  # (code path or commit, scenario) -> wall, CPU, final cost, digest
+    for r in range(args.repeats):
+        for rev in revs:
+            for label, fig in baseline_loops(rev, 1).items():
+                figs[rev, label] = faster(figs.get((rev, label)), fig)
+        for label, fig in tree_loops(ROOT, Path(__file__), 1).items():  # like them: a fresh process
+            figs["child", label] = faster(figs.get(("child", label)), fig)
+        for label, s, _ in cases:
+            for name, fig in closed_loop(s, 1, warm=r == 0).items():
+                figs[name, label] = faster(figs.get((name, label)), fig)
+    for label, _, bar in cases:
+        new, old = figs["new", label], figs["old", label]
+        others = [("old", old)] + [(rev, figs[rev, label]) for rev in revs]
+        print(f"  {label}: new {new[0]:7.1f}x real time, " + ", ".join(
+            f"{name} {f[0]:7.1f}x ({new[0] / f[0]:.2f}x)" for name, f in others)
+            + f"; on CPU time new {new[1]:7.1f}x, " + ", ".join(
+            f"{name} {f[1]:7.1f}x ({new[1] / f[1]:.2f}x)" for name, f in others)
+            + f"   standard ≥ {bar}x: {verdict(new[0] >= bar)}")
+        child = figs["child", label]
+        print(f"      in child processes alike, on CPU time: this tree {child[1]:7.1f}x, " + ", ".join(
+            f"{rev} {figs[rev, label][1]:7.1f}x ({child[1] / figs[rev, label][1]:.2f}x)" for rev in revs))
+        print(f"      final cost new {new[2]:.3g}, " + ", ".join(f"{name} {f[2]:.3g}" for name, f in others)
+              + "; run bit for bit equal to " + ", ".join(f"{rev}'s: {new[3] == figs[rev, label][3]}" for rev in revs))
+
+
+def faster(a: tuple | None, b: tuple) -> tuple:
+    """Two figures (wall factor, CPU factor, final cost, digest) of one run merged: the best factors."""
+    return b if a is None else (max(a[0], b[0]), max(a[1], b[1]), *b[2:])
 
 
 if __name__ == "__main__":
