@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 import random
 import zlib
-from collections import deque
+from bisect import bisect_right
 from dataclasses import dataclass
 from typing import Optional
 
@@ -64,13 +64,18 @@ def derive_seed(seed: int, *labels: str) -> int:
 
 # -- loss -----------------------------------------------------------------------------------------
 class Loss:
-    """Loss process of one link: ``lost()`` is drawn once per packet."""
+    """Loss process of one link: ``lost()`` is drawn once per packet (``draws``: it takes a random draw;
+    without one the link need not call it)."""
+
+    draws = False
 
     def lost(self) -> bool:
         return False
 
 
 class Bernoulli(Loss):
+    draws = True
+
     def __init__(self, rate: float, rng: random.Random):
         self.rate, self.rng = rate, rng
 
@@ -81,14 +86,19 @@ class Bernoulli(Loss):
 class GilbertElliott(Loss):
     """Two-state Markov chain; starts in its stationary distribution."""
 
+    draws = True
+
     def __init__(self, s: GilbertElliottLoss, rng: random.Random):
         self.s, self.rng = s, rng
         self.bad = rng.random() < s.bad_fraction
+        # the settings as plain floats: read per packet
+        self._p_bad_good, self._p_good_bad, self._loss_bad, self._loss_good = (
+            s.p_bad_good, s.p_good_bad, s.loss_bad, s.loss_good)
 
     def lost(self) -> bool:
-        s, r = self.s, self.rng
-        self.bad = (r.random() >= s.p_bad_good) if self.bad else (r.random() < s.p_good_bad)
-        return r.random() < (s.loss_bad if self.bad else s.loss_good)
+        r = self.rng.random
+        self.bad = bad = (r() >= self._p_bad_good) if self.bad else (r() < self._p_good_bad)
+        return r() < (self._loss_bad if bad else self._loss_good)
 
 
 def make_loss(profile: NetworkProfile, rng: random.Random) -> Loss:
@@ -110,26 +120,37 @@ class Server:
     def __init__(self, rate_bps: float, queue_packets: Optional[int] = None, per_packet_s: float = 0.0):
         self.rate_bps, self.queue_packets, self.per_packet_s = rate_bps, queue_packets, per_packet_s
         self.free = -math.inf  # when the transmitter is idle again
-        self._starts: deque[float] = deque()  # start times of packets not yet started (if limited)
+        # start times of the packets that waited when offered (if limited), in order: FIFO service on one
+        # transmitter starts them one after the other; those from index _first on had not started yet
+        self._starts: list[float] = []
+        self._first = 0
 
     def airtime(self, wire: int) -> float:
         return wire * 8.0 / self.rate_bps + self.per_packet_s
 
     def serve(self, t: float, wire: int, copies: int = 1) -> Optional[float]:
         """Transmit ``copies`` back-to-back packets of ``wire`` bytes offered at t; end of the first."""
-        if self.queue_packets is not None:
+        return self.serve_airtime(t, self.airtime(wire), copies)
+
+    def serve_airtime(self, t: float, air: float, copies: int = 1) -> Optional[float]:
+        """As :meth:`serve`, for packets of ``air`` seconds each (a caller that knows the airtime)."""
+        queue, free = self.queue_packets, self.free
+        if queue is not None:
             starts = self._starts
-            while starts and starts[0] <= t:
-                starts.popleft()
-            if len(starts) + copies > self.queue_packets + (0 if t < self.free else 1):
+            first = bisect_right(starts, t, self._first)  # the ones that start by t no longer wait
+            if first > 256 and 2 * first > len(starts):  # forget them now and then (amortised O(1))
+                del starts[:first]
+                first = 0
+            self._first = first
+            if len(starts) - first + copies > queue + (0 if t < free else 1):
                 return None
-        air = self.airtime(wire)
-        start = max(t, self.free)
+        start = free if free > t else t
         self.free = start + copies * air
-        if self.queue_packets is not None:
+        if queue is not None:
             for c in range(copies):
-                if start + c * air > t:
-                    self._starts.append(start + c * air)
+                begin = start + c * air
+                if begin > t:
+                    starts.append(begin)
         return start + air
 
 
@@ -205,6 +226,10 @@ class Link:
         self._jitter_rng = random.Random(derive_seed(seed, "jitter", topic, src, dst))
         self.delay_s = profile.delay_ms / 1e3
         self.jitter_s = profile.jitter_ms / 1e3
+        self._normal = profile.jitter_distribution == "normal"
+        # uniform jitter as random.uniform(-j, j) draws it, a + (b - a)·U, without its call per packet
+        self._jitter_low, self._jitter_span = -self.jitter_s, self.jitter_s - -self.jitter_s
+        self.reorder = profile.reorder
         self.server = (Server(profile.bandwidth_kbps * 1e3, profile.queue_packets)
                        if profile.bandwidth_kbps is not None else None)
         self.reliable = True
@@ -213,13 +238,6 @@ class Link:
         # nothing to emulate but the bookkeeping (ideal profile): the cheap path of transmit
         self._pass = (self.server is None and type(self.loss) is Loss and self.delay_s == 0.0
                       and self.jitter_s == 0.0 and not self.windows)
-
-    def _jitter(self) -> float:
-        if self.jitter_s == 0.0:
-            return 0.0
-        if self.profile.jitter_distribution == "normal":
-            return self._jitter_rng.gauss(0.0, self.jitter_s)
-        return self._jitter_rng.uniform(-self.jitter_s, self.jitter_s)
 
     def transmit(self, t_send: float, wire: int, t_sent: Optional[float] = None,
                  t_sim: Optional[float] = None) -> Optional[float]:
@@ -236,7 +254,9 @@ class Link:
         if self._pass:  # (after a shared medium: from the end of the packet's transmission)
             st.delivered += 1
             t = t_send if t_sent is None or t_sent < t_send else t_sent
-            t = t if t > self.last else self.last
+            last = self.last
+            if not t > last:
+                t = last
             self.last = t
             st.latency_sum_s += t - t_send
             return t
@@ -249,20 +269,32 @@ class Link:
                     return None
                 t_sent = end
         loss, delay = self.loss, self.delay_s
-        when = t_send if t_sim is None else t_sim
-        for w in self.windows:
-            if w.start <= when < w.end:
-                if w.outage:
-                    st.outage += 1
-                    return None
-                loss = w.loss if w.loss is not None else loss
-                delay = w.delay_s if w.delay_s is not None else delay
-        if loss.lost():
+        if self.windows:
+            when = t_send if t_sim is None else t_sim
+            for w in self.windows:
+                if w.start <= when < w.end:
+                    if w.outage:
+                        st.outage += 1
+                        return None
+                    loss = w.loss if w.loss is not None else loss
+                    delay = w.delay_s if w.delay_s is not None else delay
+        if loss.draws and loss.lost():
             st.lost += 1
             return None
-        t = max(t_send, t_sent + delay + self._jitter())
-        if not self.profile.reorder:
-            t = max(t, self.last)
+        jitter = 0.0
+        if self.jitter_s:
+            if self._normal:
+                jitter = self._jitter_rng.gauss(0.0, self.jitter_s)
+            else:
+                jitter = self._jitter_low + self._jitter_span * self._jitter_rng.random()
+        # max(t_send, ...) and max(t, last), written out: each returns its first argument unless the second is larger
+        t = t_sent + delay + jitter
+        if not t > t_send:
+            t = t_send
+        if not self.reorder:
+            last = self.last
+            if last > t:
+                t = last
             self.last = t
         st.delivered += 1
         st.latency_sum_s += t - t_send
@@ -274,17 +306,23 @@ class Medium:
 
     def __init__(self, s: SharedMedium, queue_packets: Optional[int]):
         self.s = s
+        self.multicast = s.multicast
         self.server = Server(s.capacity_kbps * 1e3, queue_packets, s.airtime_overhead_us * 1e-6)
+        self._airtimes: dict[int, float] = {}  # wire bytes -> airtime of one copy
         self.samples = 0
         self.dropped = 0
 
     def occupy(self, t_send: float, wire: int, receivers: int) -> tuple[Optional[float], float]:
         """Put one sample for ``receivers`` nodes on the air: (end of the first copy, spacing of the
         copies), the copy for receiver rank r ending at first + r·spacing; (None, 0) if the queue was full."""
-        copies = 1 if self.s.multicast else max(1, receivers)
+        multicast = self.multicast
+        copies = 1 if multicast or receivers < 1 else receivers
         self.samples += 1
-        first_end = self.server.serve(t_send, wire, copies)
+        air = self._airtimes.get(wire)
+        if air is None:
+            air = self._airtimes[wire] = self.server.airtime(wire)
+        first_end = self.server.serve_airtime(t_send, air, copies)
         if first_end is None:
             self.dropped += 1
             return None, 0.0
-        return first_end, 0.0 if self.s.multicast else self.server.airtime(wire)
+        return first_end, 0.0 if multicast else air

@@ -25,9 +25,9 @@ the recorder is an observer outside the network.
 
 from __future__ import annotations
 
-import heapq
 import itertools
 from dataclasses import dataclass
+from heapq import heappop, heappush
 from typing import Any, Iterable, Optional
 
 from netem.links import Link, LinkStats, Medium, derive_seed, packets_of, wire_bytes
@@ -82,16 +82,22 @@ class Network(LinkedNetwork):
         #: the 802.11 channel (docs/channel-model.md): every agent and the simulator are stations on it
         self.channel = (WifiChannel(sm, roster.agent_names() + [SIM], derive_seed(seed, "wifi"),
                                     profile.queue_packets) if isinstance(sm, WifiMedium) else None)
-        self._routes: dict[tuple[str, str], list[tuple[str, Link]]] = {}  # (topic, src) -> [(dst, link)]
+        self._multicast = self.channel is not None and self.channel.s.multicast
+        # per (topic, src), made on first use: the receivers in order, each with its link, and their names
+        self._routes: dict[tuple[str, str], tuple[list[tuple[str, Link]], list[str]]] = {}
         self._mac = profile.mac_overhead_bytes
-        self._wire: dict[int, int] = {}  # payload bytes -> on-wire bytes
+        self._sizes: dict[int, tuple[int, int, int]] = {}  # payload bytes -> (on-wire bytes, packets, per packet)
 
-    def _route(self, topic: str, src: str) -> list[tuple[str, Link]]:
-        route = self._routes.get((topic, src))
-        if route is None:
-            route = self._routes[(topic, src)] = [(dst, self.link(topic, src, dst))
-                                                  for dst in self.roster.topology(topic, src)]
+    def _route(self, topic: str, src: str) -> tuple[list[tuple[str, Link]], list[str]]:
+        dsts = self.roster.topology(topic, src)
+        route = self._routes[(topic, src)] = ([(dst, self.link(topic, src, dst)) for dst in dsts], dsts)
         return route
+
+    def _size(self, payload_bytes: int) -> tuple[int, int, int]:
+        packets = packets_of(payload_bytes)
+        wire = wire_bytes(payload_bytes, True, self._mac)
+        size = self._sizes[payload_bytes] = (wire, packets, -(-wire // packets))
+        return size
 
     def send(self, t: float, topic: str, src: str, msg: Any, payload_bytes: int, item: Any = None) -> None:
         """Offer one sample of ``topic`` from node ``src`` at time ``t`` to every receiver of the topology.
@@ -99,46 +105,48 @@ class Network(LinkedNetwork):
         ``msg`` is the message (its step ``k`` places it in simulated time); what is delivered is
         ``item`` (default: ``msg``; the relay passes the sample's bytes).
         """
-        route = self._route(topic, src)
+        links, dsts = self._routes.get((topic, src)) or self._route(topic, src)
         heap, order, item = self._heap, self._order, msg if item is None else item
         if topic not in self.applies:
-            for dst, _ in route:
-                heapq.heappush(heap, (t, next(order), dst, topic, item, t))
+            for dst in dsts:
+                heappush(heap, (t, next(order), dst, topic, item, t))
             return
         t_sim = msg.k * self.dt
-        wire = self._wire.get(payload_bytes)
-        if wire is None:
-            wire = self._wire[payload_bytes] = wire_bytes(payload_bytes, True, self._mac)
+        wire, packets, per_packet = self._sizes.get(payload_bytes) or self._size(payload_bytes)
         if self.channel is not None:
-            self._on_air(t, t_sim, topic, src, item, payload_bytes, wire, route)
+            self._on_air(t, t_sim, topic, src, item, wire, packets, per_packet, links, dsts)
             return
         medium = self.medium
-        if medium is not None:
-            first, spacing = medium.occupy(t, wire, len(route))
-            if first is None:  # the sender's queue for the medium was full
-                for _, ln in route:
-                    ln.stats.packets += 1
-                    ln.stats.wire_bytes += wire
-                    ln.stats.queue_dropped += 1
-                return
-        for rank, (dst, ln) in enumerate(route):
-            t_d = ln.transmit(t, wire, first + rank * spacing if medium is not None else None, t_sim)
+        if medium is None:  # each link's own capacity, or none
+            for dst, ln in links:
+                t_d = ln.transmit(t, wire, None, t_sim)
+                if t_d is not None:
+                    heappush(heap, (t_d, next(order), dst, topic, item, t))
+            return
+        first, spacing = medium.occupy(t, wire, len(links))
+        if first is None:  # the sender's queue for the medium was full
+            for _, ln in links:
+                st = ln.stats
+                st.packets += 1
+                st.wire_bytes += wire
+                st.queue_dropped += 1
+            return
+        for rank, (dst, ln) in enumerate(links):
+            t_d = ln.transmit(t, wire, first + rank * spacing, t_sim)
             if t_d is not None:
-                heapq.heappush(heap, (t_d, next(order), dst, topic, item, t))
+                heappush(heap, (t_d, next(order), dst, topic, item, t))
 
-    def _on_air(self, t: float, t_sim: float, topic: str, src: str, item: Any, payload_bytes: int, wire: int,
-                route: list[tuple[str, Link]]) -> None:
+    def _on_air(self, t: float, t_sim: float, topic: str, src: str, item: Any, wire: int, packets: int,
+                per_packet: int, links: list[tuple[str, Link]], dsts: list[str]) -> None:
         """A sample through the 802.11 channel (each of its packets, one frame or one per receiver), then per
         link the profile's events, loss and delay from the end of its reception."""
-        packets = packets_of(payload_bytes)
-        per_packet = -(-wire // packets)
-        dsts = [dst for dst, _ in route]
-        arrivals = self.channel.transmit(t, src, per_packet, dsts, self.channel.s.multicast)
+        channel, multicast = self.channel, self._multicast
+        arrivals = channel.transmit(t, src, per_packet, dsts, multicast)
         for _ in range(packets - 1):  # a fragmented sample arrives with its last packet, if every one does
-            more = self.channel.transmit(t, src, per_packet, dsts, self.channel.s.multicast)
+            more = channel.transmit(t, src, per_packet, dsts, multicast)
             arrivals = [None if a is None or b is None else max(a, b) for a, b in zip(arrivals, more)]
         heap, order = self._heap, self._order
-        for (dst, ln), t_air in zip(route, arrivals):
+        for (dst, ln), t_air in zip(links, arrivals):
             if t_air is None:
                 st = ln.stats
                 st.packets += 1
@@ -147,7 +155,7 @@ class Network(LinkedNetwork):
                 continue
             t_d = ln.transmit(t, wire, t_air, t_sim)
             if t_d is not None:
-                heapq.heappush(heap, (t_d, next(order), dst, topic, item, t))
+                heappush(heap, (t_d, next(order), dst, topic, item, t))
 
     def run_until(self, t: float) -> list[Delivery]:
         """The deliveries of the earliest instant ≤ ``t`` (all of them, in order), or [] if none."""
@@ -171,7 +179,7 @@ def pop_instant(heap: list) -> list[Delivery]:
     first = heap[0][0]
     out = []
     while heap and heap[0][0] == first:
-        t_d, _, dst, topic, item, t_send = heapq.heappop(heap)
+        t_d, _, dst, topic, item, t_send = heappop(heap)
         out.append(Delivery(t_d, dst, topic, item, t_send))
     return out
 

@@ -33,6 +33,7 @@ frames not yet started (tail drop).
 
 from __future__ import annotations
 
+import functools
 import math
 import random
 from collections import deque
@@ -190,12 +191,17 @@ def attempt_probability(p: float, cwmin: int, retries: int) -> float:
     """
     num = den = 0.0
     pi = 1.0
-    for i in range(retries + 1):
-        w = min((cwmin + 1) << i, CWMAX + 1)
+    for w1 in _windows_plus_one(cwmin, retries):
         num += pi
-        den += pi * (w + 1) / 2.0
+        den += pi * w1 / 2.0
         pi *= p
     return num / den
+
+
+@functools.lru_cache(maxsize=None)
+def _windows_plus_one(cwmin: int, retries: int) -> tuple[int, ...]:
+    """W_i + 1 for i = 0..R (the fixed point asks for them at every step)."""
+    return tuple(min((cwmin + 1) << i, CWMAX + 1) + 1 for i in range(retries + 1))
 
 
 @dataclass(frozen=True)
@@ -300,8 +306,8 @@ class WifiChannel:
         self._cw1 = self._wait_slots = self.phy.cwmin + 1  # a backoff is U{0..CWmin} slots (10.3.4.3)
         self._weights = self._background_weights()
         self._fixed: dict[tuple[int, int, bool], Contention] = {}
-        self._tables: dict[tuple[int, bool], tuple] = {}
-        self._retries = params.retry_limit
+        self._tables: tuple[dict[int, tuple], dict[int, tuple]] = ({}, {})  # unicast, group: ip bytes -> table
+        self._retries, self._fer = params.retry_limit, params.frame_error_rate
         self.stats = WifiStats()
 
     def stats_dict(self) -> dict:
@@ -347,8 +353,7 @@ class WifiChannel:
         time per attempt (s); the time from the end of DATA to the end of the exchange (s); by contenders
         again, the probability that an attempt gets through (no collision, no error); the time a lone station's
         exchange takes once it has access (DATA + SIFS + ACK, s)."""
-        key = (ip_bytes, group)
-        tab = self._tables.get(key)
+        tab = self._tables[group].get(ip_bytes)
         if tab is not None:
             return tab
         phy = self.phy
@@ -366,21 +371,12 @@ class WifiChannel:
         tail = 0.0 if group else (SIFS_US + phy.ack_us()) * 1e-6
         first_ok = [(1.0 - p) * (1.0 - self.s.frame_error_rate) for p in probs]
         lone = phy.data_us(ip_bytes, group) * 1e-6 + tail
-        tab = self._tables[key] = (probs, times, tail, first_ok, lone)
+        tab = self._tables[group][ip_bytes] = (probs, times, tail, first_ok, lone)
         return tab
 
     # -- one frame ---------------------------------------------------------------------------------------
-    def _prune(self, t: float, src: str) -> Optional[deque]:
-        """The start times of ``src``'s frames not yet started at t (None without a queue limit)."""
-        if self.queue_packets is None:
-            return None
-        starts = self._starts[src]
-        while starts and starts[0] <= t:
-            starts.popleft()
-        return starts
-
-    def _frames(self, t: float, src: str, ip_bytes: int, group: bool, n: int = 1) -> tuple[list[Optional[float]], float]:
-        """Serve ``n`` DATA frames of ``src`` offered at t, back to back: the end of each successful DATA (None:
+    def _frames(self, t: float, src: str, tab: tuple, group: bool, n: int = 1) -> tuple[list[Optional[float]], float]:
+        """Serve ``n`` DATA frames of ``src`` (their :meth:`table` is ``tab``) offered at t, back to back: the end of each successful DATA (None:
         lost; a group-addressed frame is never retried, None means it collided) and the end of the last exchange.
 
         Contenders are the other stations with a frame not yet through at t. Without any the station is alone:
@@ -391,36 +387,43 @@ class WifiChannel:
         station draws such a backoff (post-backoff, 10.3.4.3), which the next frame waits out; background frames
         freeze a backoff for their share of the time. With contenders every attempt is charged Bianchi's channel
         time per attempt (:meth:`table`)."""
-        st, busy, free = self.stats, self.busy, self.free
-        starts = self._prune(t, src)
-        if starts is not None and len(starts) >= self.queue_packets:  # the queue is full: all n tail-dropped
-            st.queue_dropped += n
-            return [None] * n, free
+        st, busy, free, limit = self.stats, self.busy, self.free, self.queue_packets
+        starts = None  # the start times of src's frames not yet started at t (kept only with a queue limit)
+        if limit is not None:
+            starts = self._starts[src]
+            while starts and starts[0] <= t:
+                starts.popleft()
+            if len(starts) >= limit:  # the queue is full: all n tail-dropped
+                st.queue_dropped += n
+                return [None] * n, free
         others = 0
         if free > t:  # on an idle medium nobody has a frame
-            for name, until in busy.items():
-                if until > t and name != src:
+            for until in busy.values():
+                if until > t:
                     others += 1
-        probs, times, tail, first_ok, lone_s = self._tables.get((ip_bytes, group)) or self.table(ip_bytes, group)
-        rng, retries, a, ok1 = self.rng, self._retries, times[others], first_ok[others]
+            if busy[src] > t:
+                others -= 1
+        probs, times, tail, first_ok, lone_s = tab
+        draw, a, ok1 = self.rng.random, times[others], first_ok[others]
         lone = others == 0
-        ifs, wait, back = self._ifs_s, self._wait_slots, self.backoff[src]
-        if lone and self.load > 0.0:
-            u = rng.random()
-            if u < self.load and back < t:  # a background frame on the air: its residual, then a backoff
-                back = t + u / self.load * self._bg_busy_s + (ifs + int(rng.random() * wait) * self._slot_s) * self.stretch
-        out = []
+        ifs, wait, slot, pause, back = self._ifs_s, self._wait_slots, self._slot_s, self.stretch, self.backoff[src]
+        load = self.load
+        if lone and load > 0.0:
+            u = draw()
+            if u < load and back < t:  # a background frame on the air: its residual, then a backoff
+                back = t + u / load * self._bg_busy_s + (ifs + int(draw() * wait) * slot) * pause
         if self.since is None:
             self.since = max(t, free)
-        slot, pause = self._slot_s, self.stretch
         aligned = self._aligned and free > -math.inf
+        out = []
         frames = attempts_sum = 0
+        airtime = st.airtime_s
         for _ in range(n):
-            if starts is not None and len(starts) >= self.queue_packets:
+            if starts is not None and len(starts) >= limit:
                 st.queue_dropped += 1
                 out.append(None)
                 continue
-            u = rng.random()
+            u = draw()
             if group:
                 attempts, ok = 1, u >= probs[others]
                 if not ok:
@@ -428,11 +431,7 @@ class WifiChannel:
             elif u < ok1:  # the first attempt went through (the common case: no logarithm)
                 attempts, ok = 1, True
             else:
-                fails = _failures(1.0 - ok1, u)
-                ok = fails <= retries
-                attempts = fails + 1 if ok else retries + 1
-                st.retries += attempts - 1
-                st.failed += not ok
+                attempts, ok = self._retried(ok1, u)
             if lone:
                 start = free + ifs
                 if back > start:
@@ -445,25 +444,36 @@ class WifiChannel:
                 end = start + attempts * a
             if starts is not None and start > t:
                 starts.append(start)
-            back = end + (ifs + int(rng.random() * wait) * slot) * pause
+            back = end + (ifs + int(draw() * wait) * slot) * pause
             out.append(end - tail if ok else None)
             frames += 1
             attempts_sum += attempts
-            st.airtime_s += end - start
+            airtime += end - start
             free = end
+        st.airtime_s = airtime
         st.frames += frames
         st.attempts += attempts_sum
         self.free = busy[src] = free
         self.backoff[src] = back
         return out, free
 
-    def _group(self, t: float, src: str, ip_bytes: int, dsts: list[str]) -> list[Optional[float]]:
-        """One group-addressed frame from ``src``: every receiver hears it unless it collided, each one
-        losing it to noise with the frame error rate."""
-        (arrival,), _ = self._frames(t, src, ip_bytes, True)
+    def _retried(self, ok1: float, u: float) -> tuple[int, bool]:
+        """(attempts, delivered) of a unicast frame whose first attempt failed (each gets through with ok1)."""
+        retries, st = self._retries, self.stats
+        fails = _failures(1.0 - ok1, u)
+        ok = fails <= retries
+        attempts = fails + 1 if ok else retries + 1
+        st.retries += attempts - 1
+        st.failed += not ok
+        return attempts, ok
+
+    def _group(self, t: float, src: str, tab: tuple, dsts: list[str]) -> list[Optional[float]]:
+        """One group-addressed frame from ``src`` (its :meth:`table`: ``tab``): every receiver hears it unless
+        it collided, each one losing it to noise with the frame error rate."""
+        (arrival,), _ = self._frames(t, src, tab, True)
         if arrival is None:
             return [None] * len(dsts)
-        fer = self.s.frame_error_rate
+        fer = self._fer
         if fer == 0.0:
             return [arrival] * len(dsts)
         rng, out = self.rng, []
@@ -481,19 +491,23 @@ class WifiChannel:
         (None: lost). ``multicast``: one group-addressed frame for all; else one unicast frame per receiver,
         in order. In infrastructure mode each goes to the AP first (individually addressed, ACKed), then
         from the AP to the receivers."""
+        unicasts, groups = self._tables
+        if multicast:
+            group = groups.get(payload_bytes) or self.table(payload_bytes, True)
+            if not self.infra:
+                return self._group(t, src, group, dsts)
+        unicast = unicasts.get(payload_bytes) or self.table(payload_bytes, False)
         if not self.infra:
-            if multicast:
-                return self._group(t, src, payload_bytes, dsts)
-            return self._frames(t, src, payload_bytes, False, len(dsts))[0]
+            return self._frames(t, src, unicast, False, len(dsts))[0]
         # the AP queues the frame at the end of its DATA, the medium idle to it (its own ACK has not begun and a
         # frame addressed to it sets no NAV, 10.3.2.4): no backoff (10.22.2.2 a); it goes AIFS after its ACK
         if multicast:
-            (up,), done = self._frames(t, src, payload_bytes, False)
+            (up,), done = self._frames(t, src, unicast, False)
             if up is None:
                 return [None] * len(dsts)
-            return self._group(done, self.AP, payload_bytes, dsts)
+            return self._group(done, self.AP, group, dsts)
         out = []
         for _ in dsts:
-            (up,), done = self._frames(t, src, payload_bytes, False)
-            out.append(None if up is None else self._frames(done, self.AP, payload_bytes, False)[0][0])
+            (up,), done = self._frames(t, src, unicast, False)
+            out.append(None if up is None else self._frames(done, self.AP, unicast, False)[0][0])
         return out
