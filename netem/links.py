@@ -77,10 +77,10 @@ class Bernoulli(Loss):
     draws = True
 
     def __init__(self, rate: float, rng: random.Random):
-        self.rate, self.rng = rate, rng
+        self.rate, self.rng, self._draw = rate, rng, rng.random
 
     def lost(self) -> bool:
-        return self.rng.random() < self.rate
+        return self._draw() < self.rate
 
 
 class GilbertElliott(Loss):
@@ -147,10 +147,13 @@ class Server:
         start = free if free > t else t
         self.free = start + copies * air
         if queue is not None:
-            for c in range(copies):
-                begin = start + c * air
-                if begin > t:
-                    starts.append(begin)
+            if start > t:  # every copy waits (start + c·air ≥ start > t)
+                starts += [start + c * air for c in range(copies)]
+            else:  # the first one starts at once
+                for c in range(1, copies):
+                    begin = start + c * air
+                    if begin > t:
+                        starts.append(begin)
         return start + air
 
 
@@ -224,6 +227,7 @@ class Link:
         self.profile = profile
         self.loss = make_loss(profile, random.Random(derive_seed(seed, "loss", topic, src, dst)))
         self._jitter_rng = random.Random(derive_seed(seed, "jitter", topic, src, dst))
+        self._jitter_draw = self._jitter_rng.random
         self.delay_s = profile.delay_ms / 1e3
         self.jitter_s = profile.jitter_ms / 1e3
         self._normal = profile.jitter_distribution == "normal"
@@ -286,7 +290,7 @@ class Link:
             if self._normal:
                 jitter = self._jitter_rng.gauss(0.0, self.jitter_s)
             else:
-                jitter = self._jitter_low + self._jitter_span * self._jitter_rng.random()
+                jitter = self._jitter_low + self._jitter_span * self._jitter_draw()
         # max(t_send, ...) and max(t, last), written out: each returns its first argument unless the second is larger
         t = t_sent + delay + jitter
         if not t > t_send:

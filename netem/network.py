@@ -26,9 +26,8 @@ the recorder is an observer outside the network.
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
 from heapq import heappop, heappush
-from typing import Any, Iterable, Optional
+from typing import Any, Iterable, NamedTuple, Optional
 
 from netem.links import Link, LinkStats, Medium, derive_seed, packets_of, wire_bytes
 from netem.settings import NetworkProfile, WifiMedium
@@ -36,15 +35,21 @@ from netem.topology import SIM, Roster
 from netem.wifi import WifiChannel
 
 
-@dataclass(slots=True)
-class Delivery:
-    """One sample arriving at one node."""
+class Delivery(NamedTuple):
+    """One sample arriving at one node. The pending ones are a heap of these themselves, in (t, order):
+    ``order`` is when it was offered (ties of t go out in that order)."""
 
     t: float  # arrival time at ``dst``
+    order: int
     dst: str
     topic: str
     msg: Any
     t_send: float
+
+
+#: ``_delivery(Delivery, (t, order, dst, topic, msg, t_send))``: a Delivery without the generated __new__ (a
+#: Python call per delivery, more than the rest of its making)
+_delivery = tuple.__new__
 
 
 class LinkedNetwork:
@@ -57,7 +62,7 @@ class LinkedNetwork:
         self.profile, self.seed, self.roster, self.dt = profile, seed, roster, dt
         self.applies = frozenset(profile.topics)
         self._links: dict[tuple[str, str, str], Link] = {}
-        self._heap: list[tuple[float, int, str, str, Any, float]] = []  # (t, order, dst, topic, item, t_send)
+        self._heap: list[tuple] = []  # a heap of Delivery (or of plain tuples of its fields: pop_instant)
         self._order = itertools.count()
 
     def link(self, topic: str, src: str, dst: str) -> Link:
@@ -109,7 +114,7 @@ class Network(LinkedNetwork):
         heap, order, item = self._heap, self._order, msg if item is None else item
         if topic not in self.applies:
             for dst in dsts:
-                heappush(heap, (t, next(order), dst, topic, item, t))
+                heappush(heap, _delivery(Delivery, (t, next(order), dst, topic, item, t)))
             return
         t_sim = msg.k * self.dt
         wire, packets, per_packet = self._sizes.get(payload_bytes) or self._size(payload_bytes)
@@ -121,7 +126,7 @@ class Network(LinkedNetwork):
             for dst, ln in links:
                 t_d = ln.transmit(t, wire, None, t_sim)
                 if t_d is not None:
-                    heappush(heap, (t_d, next(order), dst, topic, item, t))
+                    heappush(heap, _delivery(Delivery, (t_d, next(order), dst, topic, item, t)))
             return
         first, spacing = medium.occupy(t, wire, len(links))
         if first is None:  # the sender's queue for the medium was full
@@ -134,7 +139,7 @@ class Network(LinkedNetwork):
         for rank, (dst, ln) in enumerate(links):
             t_d = ln.transmit(t, wire, first + rank * spacing, t_sim)
             if t_d is not None:
-                heappush(heap, (t_d, next(order), dst, topic, item, t))
+                heappush(heap, _delivery(Delivery, (t_d, next(order), dst, topic, item, t)))
 
     def _on_air(self, t: float, t_sim: float, topic: str, src: str, item: Any, wire: int, packets: int,
                 per_packet: int, links: list[tuple[str, Link]], dsts: list[str]) -> None:
@@ -155,14 +160,18 @@ class Network(LinkedNetwork):
                 continue
             t_d = ln.transmit(t, wire, t_air, t_sim)
             if t_d is not None:
-                heappush(heap, (t_d, next(order), dst, topic, item, t))
+                heappush(heap, _delivery(Delivery, (t_d, next(order), dst, topic, item, t)))
 
     def run_until(self, t: float) -> list[Delivery]:
         """The deliveries of the earliest instant ≤ ``t`` (all of them, in order), or [] if none."""
         heap = self._heap
         if not heap or heap[0][0] > t:
             return []
-        return pop_instant(heap)
+        first = heap[0][0]
+        out = [heappop(heap)]
+        while heap and heap[0][0] == first:
+            out.append(heappop(heap))
+        return out
 
     def stats(self) -> dict[str, Any]:
         """Per receiving node and topic: totals over the links into it; and the medium's counts."""
@@ -175,12 +184,11 @@ class Network(LinkedNetwork):
 
 
 def pop_instant(heap: list) -> list[Delivery]:
-    """Pop every delivery of the earliest instant from a heap of (t, order, dst, topic, item, t_send)."""
+    """Pop every delivery of the earliest instant from a heap of (t, order, dst, topic, item, t_send) tuples."""
     first = heap[0][0]
     out = []
     while heap and heap[0][0] == first:
-        t_d, _, dst, topic, item, t_send = heappop(heap)
-        out.append(Delivery(t_d, dst, topic, item, t_send))
+        out.append(_delivery(Delivery, heappop(heap)))
     return out
 
 

@@ -397,21 +397,18 @@ class WifiChannel:
                 st.queue_dropped += n
                 return [None] * n, free
         others = 0
-        if free > t:  # on an idle medium nobody has a frame
-            for until in busy.values():
-                if until > t:
-                    others += 1
-            if busy[src] > t:
-                others -= 1
+        if free > t:  # on an idle medium nobody has a frame; else those whose last frame ends after t
+            others = [until > t for until in busy.values()].count(True) - (busy[src] > t)
         probs, times, tail, first_ok, lone_s = tab
         draw, a, ok1 = self.rng.random, times[others], first_ok[others]
         lone = others == 0
+        # a backoff is U·(CWmin + 1) // 1 whole slots: the value of int(), as a float, without its call
         ifs, wait, slot, pause, back = self._ifs_s, self._wait_slots, self._slot_s, self.stretch, self.backoff[src]
         load = self.load
         if lone and load > 0.0:
             u = draw()
             if u < load and back < t:  # a background frame on the air: its residual, then a backoff
-                back = t + u / load * self._bg_busy_s + (ifs + int(draw() * wait) * slot) * pause
+                back = t + u / load * self._bg_busy_s + (ifs + draw() * wait // 1 * slot) * pause
         if self.since is None:
             self.since = max(t, free)
         aligned = self._aligned and free > -math.inf
@@ -444,7 +441,7 @@ class WifiChannel:
                 end = start + attempts * a
             if starts is not None and start > t:
                 starts.append(start)
-            back = end + (ifs + int(draw() * wait) * slot) * pause
+            back = end + (ifs + draw() * wait // 1 * slot) * pause
             out.append(end - tail if ok else None)
             frames += 1
             attempts_sum += attempts
