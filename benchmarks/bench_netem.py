@@ -17,9 +17,11 @@ from __future__ import annotations
 import argparse
 import heapq
 import time
+from pathlib import Path
 
 import numpy as np
 
+import netem
 from cosim.config import network_mapping
 from netem.messages import Candidate
 from netem.network import Network
@@ -105,6 +107,7 @@ def main() -> int:
     args = ap.parse_args()
     base, through = measure(args.messages)
     print(f"{args.messages} candidates from 4 agents (3 receivers each), 1 ms apart; best of 5 passes")
+    print(f"  (the model measured: {Path(netem.__file__).parent})")  # a checkout's own, or an installed one
     print(f"  {'baseline: heap push/pop per receiver':44s} {base:7.2f} µs/message")
     ok = True
     for name, us in through.items():

@@ -27,7 +27,7 @@ from __future__ import annotations
 import math
 import random
 import zlib
-from bisect import bisect_right
+from collections import deque
 from dataclasses import dataclass
 from typing import Optional
 
@@ -120,10 +120,7 @@ class Server:
     def __init__(self, rate_bps: float, queue_packets: Optional[int] = None, per_packet_s: float = 0.0):
         self.rate_bps, self.queue_packets, self.per_packet_s = rate_bps, queue_packets, per_packet_s
         self.free = -math.inf  # when the transmitter is idle again
-        # start times of the packets that waited when offered (if limited), in order: FIFO service on one
-        # transmitter starts them one after the other; those from index _first on had not started yet
-        self._starts: list[float] = []
-        self._first = 0
+        self._starts: deque[float] = deque()  # start times of packets not yet started (if limited)
 
     def airtime(self, wire: int) -> float:
         return wire * 8.0 / self.rate_bps + self.per_packet_s
@@ -137,23 +134,17 @@ class Server:
         queue, free = self.queue_packets, self.free
         if queue is not None:
             starts = self._starts
-            first = bisect_right(starts, t, self._first)  # the ones that start by t no longer wait
-            if first > 256 and 2 * first > len(starts):  # forget them now and then (amortised O(1))
-                del starts[:first]
-                first = 0
-            self._first = first
-            if len(starts) - first + copies > queue + (0 if t < free else 1):
+            while starts and starts[0] <= t:
+                starts.popleft()
+            if len(starts) + copies > queue + (0 if t < free else 1):
                 return None
         start = free if free > t else t
         self.free = start + copies * air
         if queue is not None:
-            if start > t:  # every copy waits (start + c·air ≥ start > t)
-                starts += [start + c * air for c in range(copies)]
-            else:  # the first one starts at once
-                for c in range(1, copies):
-                    begin = start + c * air
-                    if begin > t:
-                        starts.append(begin)
+            for c in range(copies):
+                begin = start + c * air
+                if begin > t:
+                    starts.append(begin)
         return start + air
 
 
