@@ -2,7 +2,8 @@
 
 :func:`gather` finds the results: an *experiment* is a directory holding
 ``meta.json`` and ``table.md`` (what every ``dmpc experiment`` writes); a *sweep*
-is a directory under ``results/sweeps/`` holding ``table.csv`` (``dmpc sweep``).
+is a directory under ``results/sweeps/`` holding ``table.csv`` (``dmpc sweep``); a
+directory whose ``table.md`` was written by ``dmpc codec pick --md`` is a section too.
 Unfinished outputs (``NAME.partial-XXXX``, ``NAME.old-XXXX``) are skipped. Each
 becomes a :class:`Section`: its table, its figures (PNGs in the directory and one
 level below, except ``models/``, the training curves of every per-length model),
@@ -33,7 +34,10 @@ TITLES = {
     "horizon": ("Six-robot parallel parking: learned codes vs a shorter horizon", "section 5.2"),
     "network": ("Compression on a constrained network", "section 5.3, the embedded-hardware tables (p̄ = 3, 10)"),
     "codec_table": ("Every codec and code length", "beyond the paper"),
+    "codec_pick": ("The smallest codec that works (dmpc codec pick)", "beyond the paper"),
 }
+#: the first line of a picks table (cosim.commands.codec.MARK_MD; not imported: the CLI is above this module)
+PICKS_MARK = "<!-- written by dmpc codec pick -->"
 
 
 def _paper_final_cost() -> str:
@@ -105,11 +109,19 @@ def _facts(meta: dict) -> dict[str, Any]:
 
 
 def experiment_section(directory: Path) -> Section:
-    meta = json.loads((directory / "meta.json").read_text())
+    """An experiment's directory (or a picks table's: it has no meta.json)."""
+    meta_file = directory / "meta.json"
+    meta = json.loads(meta_file.read_text()) if meta_file.is_file() else {}
     title, source = TITLES.get(directory.name, (directory.name.replace("_", " "), ""))
     paper = PAPER.get(directory.name)
-    return Section("experiment", directory.name, directory, title, source, (directory / "table.md").read_text(),
+    table = (directory / "table.md").read_text().removeprefix(PICKS_MARK + "\n")
+    return Section("experiment", directory.name, directory, title, source, table,
                    _figures(directory), _facts(meta), paper() if paper else None)
+
+
+def _is_picks(table: Path) -> bool:
+    with table.open(errors="replace") as f:
+        return f.readline().rstrip("\n") == PICKS_MARK
 
 
 def sweep_section(directory: Path) -> Section:
@@ -150,6 +162,8 @@ def gather(results: Path) -> tuple[list[Section], list[Path]]:
     found = [p.parent for p in results.rglob("meta.json")
              if (p.parent / "table.md").is_file() and sweeps_dir not in p.parents
              and not any(_unfinished(q) for q in [p.parent, *p.parent.parents])]
+    found += [p.parent for p in results.glob("*/table.md")
+              if not (p.parent / "meta.json").exists() and not _unfinished(p.parent) and _is_picks(p)]
     order = list(TITLES)
     found.sort(key=lambda d: (order.index(d.name) if d.name in order else len(order), str(d)))
     sections = [experiment_section(d) for d in found]

@@ -81,6 +81,19 @@ def test_gather_finds_finished_results_in_paper_order(results):
     assert [f.name for f in sweep.figures] == ["heatmap.png"] and [p.name for p in loose] == ["bench.png"]
 
 
+def test_a_picks_table_of_codec_pick_is_a_section_and_a_lone_table_is_not(results):
+    from cosim.commands.codec import MARK_MD
+
+    (results / "codec_pick").mkdir()
+    (results / "codec_pick" / "table.md").write_text(MARK_MD + "\n| network | pick |\n|---|---|\n| ideal | PCA |\n")
+    (results / "notes").mkdir()
+    (results / "notes" / "table.md").write_text("| mine | |\n|---|---|\n")  # no meta.json, not a picks table
+    sections, _ = gather(results)
+    picks = next(s for s in sections if s.name == "codec_pick")
+    assert picks.table_md.startswith("| network | pick |") and picks.facts == {}
+    assert "notes" not in [s.name for s in sections]
+
+
 def test_report_command_writes_both_pages_and_replaces_only_its_own(results, capsys):
     assert main(["report", "--results", str(results)]) == 0
     page, twin = results / "report.html", results / "report.md"

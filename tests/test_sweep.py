@@ -178,6 +178,13 @@ def test_codec_pick_reads_a_real_sweep(tmp_path, capsys):
     argv = ["codec", "pick", "--sweep", str(tmp_path / "s"), "--network", "ideal", "--policy", "no-wait"]
     assert dmpc(argv + ["--target", str(float(np.sqrt(fc * ae))), "--md", str(md)]) == 0
     assert "identity, 40 values x float64 = 320 B" in md.read_text()
+    assert dmpc(argv + ["--target", str(2 * ae), "--md", str(md)]) == 0  # its own table: replaced
+    assert "autoencoder (autoencoder_paper_c3.json)" in md.read_text()
+    mine = tmp_path / "mine.md"
+    mine.write_text("my notes")
+    assert dmpc(argv + ["--target", "1e-8", "--md", str(mine)]) == 2 and mine.read_text() == "my notes"
+    assert dmpc(argv + ["--target", "1e-8", "--md", str(mine), "--force"]) == 0 and "smallest" in mine.read_text()
+    capsys.readouterr()
     assert dmpc(argv + ["--target", str(2 * ae)]) == 0
     assert "autoencoder (autoencoder_paper_c3.json), 3 values x float16 = 6 B" in capsys.readouterr().out
 

@@ -16,6 +16,9 @@ from pathlib import Path
 
 from dmpc.errors import InvalidInput
 
+#: how every picks table begins (`dmpc report` finds it by this line; a file that begins so is replaced freely)
+MARK_MD = "<!-- written by dmpc codec pick -->"
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("codec", help="choose a codec: the smallest message that meets a target (codec pick)")
@@ -32,7 +35,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                       help="without --sweep: override a field of every run (repeatable)")
     pick.add_argument("--workers", type=int, default=2)
     pick.add_argument("--cluster", help="local:K or tcp://HOST:PORT (see dmpc sweep)")
-    pick.add_argument("--md", type=Path, help="also write the picks as a Markdown table to this file")
+    pick.add_argument("--md", type=Path, help="also write the picks as a Markdown table to this file "
+                                              "(an earlier one of codec pick is replaced; any other file needs --force)")
+    pick.add_argument("--force", action="store_true", help="overwrite --md even if codec pick did not write it")
     pick.set_defaults(func=main)
 
 
@@ -84,13 +89,15 @@ def main(args: argparse.Namespace) -> int:
     if args.md:
         from cosim.outputs import check_file
 
-        path = check_file(args.md, force=True)
+        path = Path(args.md).expanduser()
+        ours = path.is_file() and path.read_text(errors="replace").startswith(MARK_MD)
+        path = check_file(args.md, force=args.force or ours, what="--md")
         source = args.sweep or args.out
         head = (f"Picks of `dmpc codec pick` from the sweep `{source}` ({len(table)} runs): the smallest message "
                 "all of whose runs under the network and policy end at final J <= target.\n\n"
                 "| network | policy | target J | smallest message | its worst final J | messages meeting it |\n"
                 "|---|---|---|---|---|---|\n")
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(head + "\n".join(lines) + "\n")
+        path.write_text(MARK_MD + "\n" + head + "\n".join(lines) + "\n")
         print(f"\npicks: {path}")
     return 0
