@@ -13,8 +13,10 @@ admits a candidate only if
   (a lossy codec overshoots a little; the optimizer clips that, paper eq. 18; a code
   far outside is not a candidate),
 - it is not a second copy of a (sender, k, p) already admitted: an identical copy is
-  a re-send (counted as a duplicate), a different one is a *conflict*: two
-  publishers claim the same sender, which only a stranger on the domain explains.
+  a re-send (counted as a duplicate), a different one that would pass every check
+  on its own is a *conflict*: two publishers claim the same sender, which only a
+  stranger on the domain explains (a different one that fails a check is refused
+  for that reason).
 
 Each rejected sample is counted by reason and dropped: it never enters the policy's
 held messages, so it can never displace a valid one. The decoded trajectory of an
@@ -103,7 +105,10 @@ class Gate:
             if seen[0] == m.code:
                 self.duplicates += 1
                 return "duplicate"
-            return "conflict"
+            # a second, different copy is a conflict only if it is a candidate in its own right: garbage
+            # under a real key is refused for what it is (and displaces nothing either way)
+            u = self._decode(m)
+            return u if type(u) is str else "conflict"
         shared = self._admitted
         u = shared.get(m.code) if shared is not None and (m.codec, m.model) == self._wire else None
         if u is None:

@@ -89,6 +89,10 @@ def test_a_different_copy_of_an_admitted_candidate_is_a_conflict():
     forged = cand(1, u=np.full((H, 2), -0.2))
     assert g.admit([real, forged], k_now=5) == [real] and g.rejected == {"conflict": 1}
     assert np.array_equal(g.trajectory(real), np.full((H, 2), 0.1))
+    # garbage under the same key is refused for what it is: it is no second candidate of robot 1
+    garbage = [dataclasses.replace(real, code=b"x" * 7), cand(1, u=np.full((H, 2), 9.0))]
+    assert g.admit(garbage, k_now=5) == [] and g.rejected == {"conflict": 1, "length": 1, "out_of_bounds": 1}
+    assert np.array_equal(g.trajectory(real), np.full((H, 2), 0.1))
 
 
 def test_a_rejected_sample_never_displaces_a_valid_one():

@@ -84,9 +84,14 @@ STRANGER = textwrap.dedent("""
 """)
 
 
+#: the run beside the stranger: realtime-wait makes it last ≥ T of wall time however fast or loaded the host
+#: (lockstep, 200 s took 5 s of wall time and could end before a loaded host had the stranger on the domain)
+STRANGER_RUN_S = 60.0
+
+
 def dds_run_with_a_stranger(tmp_path, mode: str, count: int):
     out = tmp_path / "run"
-    proc = start_dds_run(out, "duration_s=200")
+    proc = start_dds_run(out, f"duration_s={STRANGER_RUN_S:g}", "pacing=realtime-wait")
     try:
         domain, run_id = launched_run(proc.pid, 60.0)
         assert wait_progress(domain, run_id, steps=4, timeout_s=60.0) >= 4
@@ -102,7 +107,7 @@ def dds_run_with_a_stranger(tmp_path, mode: str, count: int):
 
 def test_a_flood_of_bad_samples_from_a_stranger_leaves_the_result_unchanged(tmp_path):
     ref = run_inproc(validate_scenario(scenario_doc("paper_example_n2", plant={"model": "exact_unicycle"},
-                                                    duration_s=200)))
+                                                    duration_s=STRANGER_RUN_S)))
     code, text, out = dds_run_with_a_stranger(tmp_path, "flood", 10_000)
     assert code == 0, text
     sm = json.loads((out / "summary.json").read_text())
