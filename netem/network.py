@@ -62,7 +62,7 @@ class LinkedNetwork:
         self.profile, self.seed, self.roster, self.dt = profile, seed, roster, dt
         self.applies = frozenset(profile.topics)
         self._links: dict[tuple[str, str, str], Link] = {}
-        self._heap: list[tuple] = []  # a heap of Delivery (or of plain tuples of its fields: pop_instant)
+        self._heap: list[Delivery] = []  # pending deliveries, in (t, order)
         self._order = itertools.count()
 
     def link(self, topic: str, src: str, dst: str) -> Link:
@@ -167,11 +167,7 @@ class Network(LinkedNetwork):
         heap = self._heap
         if not heap or heap[0][0] > t:
             return []
-        first = heap[0][0]
-        out = [heappop(heap)]
-        while heap and heap[0][0] == first:
-            out.append(heappop(heap))
-        return out
+        return pop_instant(heap)
 
     def stats(self) -> dict[str, Any]:
         """Per receiving node and topic: totals over the links into it; and the medium's counts."""
@@ -183,12 +179,12 @@ class Network(LinkedNetwork):
         return out
 
 
-def pop_instant(heap: list) -> list[Delivery]:
-    """Pop every delivery of the earliest instant from a heap of (t, order, dst, topic, item, t_send) tuples."""
+def pop_instant(heap: list[Delivery]) -> list[Delivery]:
+    """Pop every delivery of the earliest instant from a heap of deliveries."""
     first = heap[0][0]
-    out = []
+    out = [heappop(heap)]
     while heap and heap[0][0] == first:
-        out.append(_delivery(Delivery, heappop(heap)))
+        out.append(heappop(heap))
     return out
 
 

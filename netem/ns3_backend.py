@@ -195,7 +195,7 @@ class Ns3Network(LinkedNetwork):
         dsts = self.roster.topology(topic, src)
         if topic not in self.applies:
             for dst in dsts:
-                heapq.heappush(self._heap, (t, next(self._order), dst, topic, item, t))
+                heapq.heappush(self._heap, Delivery(t, next(self._order), dst, topic, item, t))
             return
         wire = wire_bytes(payload_bytes, True, 0)
         packets = packets_of(payload_bytes)
@@ -229,7 +229,7 @@ class Ns3Network(LinkedNetwork):
             del self._flight[ident]
         t_d = self.link(topic, src, dst).transmit(t_send, wire, t, t_sim)
         if t_d is not None:
-            heapq.heappush(self._heap, (t_d, next(self._order), dst, topic, item, t_send))
+            heapq.heappush(self._heap, Delivery(t_d, next(self._order), dst, topic, item, t_send))
 
     def run_until(self, t: float) -> list[Delivery]:
         """The deliveries of the earliest instant ≤ t, simulating ns-3 up to it; [] if there is none."""
