@@ -36,7 +36,7 @@ TITLES = {
     "codec_table": ("Every codec and code length", "beyond the paper"),
     "codec_pick": ("The smallest codec that works (dmpc codec pick)", "beyond the paper"),
 }
-#: the first line of a picks table (cosim.commands.codec.MARK_MD; not imported: the CLI is above this module)
+#: how every picks table of ``dmpc codec pick --md`` begins (it may replace a file that begins so without --force)
 PICKS_MARK = "<!-- written by dmpc codec pick -->"
 
 
@@ -119,8 +119,11 @@ def experiment_section(directory: Path) -> Section:
                    _figures(directory), _facts(meta), paper() if paper else None)
 
 
-def _is_picks(table: Path) -> bool:
-    with table.open(errors="replace") as f:
+def is_picks_table(path: Path) -> bool:
+    """Whether ``path`` is a file that ``dmpc codec pick --md`` wrote (its first line is :data:`PICKS_MARK`)."""
+    if not path.is_file():
+        return False
+    with path.open(errors="replace") as f:
         return f.readline().rstrip("\n") == PICKS_MARK
 
 
@@ -163,7 +166,7 @@ def gather(results: Path) -> tuple[list[Section], list[Path]]:
              if (p.parent / "table.md").is_file() and sweeps_dir not in p.parents
              and not any(_unfinished(q) for q in [p.parent, *p.parent.parents])]
     found += [p.parent for p in results.glob("*/table.md")
-              if not (p.parent / "meta.json").exists() and not _unfinished(p.parent) and _is_picks(p)]
+              if not (p.parent / "meta.json").exists() and not _unfinished(p.parent) and is_picks_table(p)]
     order = list(TITLES)
     found.sort(key=lambda d: (order.index(d.name) if d.name in order else len(order), str(d)))
     sections = [experiment_section(d) for d in found]

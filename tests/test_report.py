@@ -82,10 +82,10 @@ def test_gather_finds_finished_results_in_paper_order(results):
 
 
 def test_a_picks_table_of_codec_pick_is_a_section_and_a_lone_table_is_not(results):
-    from cosim.commands.codec import MARK_MD
+    from cosim.report import PICKS_MARK
 
     (results / "codec_pick").mkdir()
-    (results / "codec_pick" / "table.md").write_text(MARK_MD + "\n| network | pick |\n|---|---|\n| ideal | PCA |\n")
+    (results / "codec_pick" / "table.md").write_text(PICKS_MARK + "\n| network | pick |\n|---|---|\n| ideal | PCA |\n")
     (results / "notes").mkdir()
     (results / "notes" / "table.md").write_text("| mine | |\n|---|---|\n")  # no meta.json, not a picks table
     sections, _ = gather(results)

@@ -16,9 +16,6 @@ from pathlib import Path
 
 from dmpc.errors import InvalidInput
 
-#: how every picks table begins (`dmpc report` finds it by this line; a file that begins so is replaced freely)
-MARK_MD = "<!-- written by dmpc codec pick -->"
-
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("codec", help="choose a codec: the smallest message that meets a target (codec pick)")
@@ -88,9 +85,9 @@ def main(args: argparse.Namespace) -> int:
                          f"{int(cands['meets_target'].sum())} of {len(cands)} |")
     if args.md:
         from cosim.outputs import check_file
+        from cosim.report import PICKS_MARK, is_picks_table
 
-        path = Path(args.md).expanduser()
-        ours = path.is_file() and path.read_text(errors="replace").startswith(MARK_MD)
+        ours = is_picks_table(Path(args.md).expanduser())
         path = check_file(args.md, force=args.force or ours, what="--md")
         source = args.sweep or args.out
         head = (f"Picks of `dmpc codec pick` from the sweep `{source}` ({len(table)} runs): the smallest message "
@@ -98,6 +95,6 @@ def main(args: argparse.Namespace) -> int:
                 "| network | policy | target J | smallest message | its worst final J | messages meeting it |\n"
                 "|---|---|---|---|---|---|\n")
         path.parent.mkdir(parents=True, exist_ok=True)
-        path.write_text(MARK_MD + "\n" + head + "\n".join(lines) + "\n")
+        path.write_text(PICKS_MARK + "\n" + head + "\n".join(lines) + "\n")
         print(f"\npicks: {path}")
     return 0
