@@ -268,15 +268,16 @@ def worker(repeats: int) -> None:
     print(json.dumps({label: closed_loop(s, repeats, ("new",))["new"] for label, s, _ in scenarios()}))
 
 
-def baseline_loops(rev: str, repeats: int) -> dict[str, list[float]]:
-    """The closed-loop figures of commit ``rev``: its tree extracted to a temporary directory."""
+@contextlib.contextmanager
+def extracted(rev: str):
+    """Commit ``rev``'s tree in a temporary directory, with this script placed in it: (root, script)."""
     with tempfile.TemporaryDirectory() as tmp:
         archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], check=True, capture_output=True).stdout
         subprocess.run(["tar", "-x", "-C", tmp], input=archive, check=True)
         os.symlink("../configs", Path(tmp) / "cosim" / "configs")  # shipped scenarios by name
         script = Path(tmp) / "benchmarks" / "bench_optimizer_worker.py"
         script.write_text(Path(__file__).read_text())
-        return tree_loops(Path(tmp), script, repeats)
+        yield Path(tmp), script
 
 
 def tree_loops(root: Path, script: Path, repeats: int) -> dict[str, list[float]]:
@@ -311,15 +312,17 @@ def main() -> None:
     print(f"closed loop, inproc, exact plant (best of {args.repeats}; the code paths interleaved, and by turns "
           f"with the trees of {' and '.join(revs)} in child processes)")
     figs: dict[tuple[str, str], tuple] = {}  # (code path or commit, scenario) -> wall, CPU, final cost, digest
-    for r in range(args.repeats):
-        for rev in revs:
-            for label, fig in baseline_loops(rev, 1).items():
-                figs[rev, label] = faster(figs.get((rev, label)), fig)
-        for label, fig in tree_loops(ROOT, Path(__file__), 1).items():  # like them: a fresh process
-            figs["child", label] = faster(figs.get(("child", label)), fig)
-        for label, s, _ in cases:
-            for name, fig in closed_loop(s, 1, warm=r == 0).items():
-                figs[name, label] = faster(figs.get((name, label)), fig)
+    with contextlib.ExitStack() as stack:
+        trees = {rev: stack.enter_context(extracted(rev)) for rev in revs}  # each extracted once
+        for r in range(args.repeats):
+            for rev, (root, script) in trees.items():
+                for label, fig in tree_loops(root, script, 1).items():
+                    figs[rev, label] = faster(figs.get((rev, label)), fig)
+            for label, fig in tree_loops(ROOT, Path(__file__), 1).items():  # like them: a fresh process
+                figs["child", label] = faster(figs.get(("child", label)), fig)
+            for label, s, _ in cases:
+                for name, fig in closed_loop(s, 1, warm=r == 0).items():
+                    figs[name, label] = faster(figs.get((name, label)), fig)
     for label, _, bar in cases:
         new, old = figs["new", label], figs["old", label]
         others = [("old", old)] + [(rev, figs[rev, label]) for rev in revs]
