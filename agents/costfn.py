@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import math
 import os
 import subprocess
 import sys
@@ -24,61 +25,14 @@ import casadi as ca
 import numpy as np
 
 from agents.formation import CostParameters, predict, trajectory_cost
+from agents.settings import ControllerSettings
 from dmpc.errors import RunError
 
 # Bump when the generated code changes meaning, so stale caches are not reused.
-_CODEGEN_VERSION = "6"
+_CODEGEN_VERSION = "7"
 
-_WRAPPER = r"""
-/* Flat-pointer entry points so ctypes needs no pointer arrays per call. */
-static casadi_int dmpc_iw[{iw} + 1];
-static casadi_real dmpc_w[{w} + 1];
-
-CASADI_SYMBOL_EXPORT int dmpc_cost(const double* z0, const double* u, const double* p, double* J) {{
-  const casadi_real* arg[{arg}] = {{z0, u, p}};
-  casadi_real* res[{res}] = {{J}};
-  return cost(arg, res, dmpc_iw, dmpc_w, 0);
-}}
-
-CASADI_SYMBOL_EXPORT int dmpc_cost_grad(const double* z0, const double* u, const double* p,
-                                        double* J, double* g) {{
-  const casadi_real* arg[{arg}] = {{z0, u, p}};
-  casadi_real* res[{res}] = {{J, g}};
-  return cost_grad(arg, res, dmpc_iw, dmpc_w, 0);
-}}
-
-CASADI_SYMBOL_EXPORT int dmpc_convex(const double* z0, const double* u, const double* gamma,
-                                     const double* w, const double* p, double* out) {{
-  const casadi_real* arg[{arg}] = {{z0, u, gamma, w, p}};
-  casadi_real* res[{res}] = {{out}};
-  return convex(arg, res, dmpc_iw, dmpc_w, 0);
-}}
-
-CASADI_SYMBOL_EXPORT int dmpc_direction(const double* z0, const double* u, const double* p,
-                                        const double* lo, const double* hi,
-                                        double* J, double* nu, double* slope) {{
-  const casadi_real* arg[{arg}] = {{z0, u, p, lo, hi}};
-  casadi_real* res[{res}] = {{J, nu, slope}};
-  return direction(arg, res, dmpc_iw, dmpc_w, 0);
-}}
-
-CASADI_SYMBOL_EXPORT int dmpc_check(const double* z0, const double* u, const double* cand,
-                                    const double* heard, const double* w, const double* p,
-                                    const double* lo, const double* hi,
-                                    double* gamma, double* out, double* u_new) {{
-  const casadi_real* arg[{arg}] = {{z0, u, cand, heard, w, p, lo, hi}};
-  casadi_real* res[{res}] = {{gamma, out, u_new}};
-  return check(arg, res, dmpc_iw, dmpc_w, 0);
-}}
-
-CASADI_SYMBOL_EXPORT int dmpc_trial(const double* z0, const double* u, const double* nu,
-                                    const double* a, const double* p, double* J) {{
-  const casadi_real* arg[{arg}] = {{z0, u, nu, a, p}};
-  casadi_real* res[{res}] = {{J}};
-  return trial(arg, res, dmpc_iw, dmpc_w, 0);
-}}
-
-"""
+#: the hand-written C compiled with the generated cost: entry points and the iteration (eq. 13-20)
+ITERATION_C = Path(__file__).with_name("iteration.c")
 
 
 class CostError(RunError):
@@ -153,7 +107,8 @@ def _functions(n: int, horizon: int, dt: float, variant: str) -> tuple[ca.Functi
 
 def build_library(n: int, horizon: int, dt: float, variant: str) -> Path:
     """Generate and compile J, ∇J for (N, H, δt, variant); return the cached .so path."""
-    key = f"{_CODEGEN_VERSION}|{ca.__version__}|{n}|{horizon}|{dt!r}|{variant}"
+    driver = ITERATION_C.read_text()
+    key = f"{_CODEGEN_VERSION}|{ca.__version__}|{n}|{horizon}|{dt!r}|{variant}|{driver}"
     digest = hashlib.sha256(key.encode()).hexdigest()[:16]
     target = _cache_dir() / f"cost_n{n}_h{horizon}_{digest}.so"
     if target.exists():
@@ -171,21 +126,38 @@ def build_library(n: int, horizon: int, dt: float, variant: str) -> Path:
             gen.add(f)
         gen.generate(tmp + "/")
         sizes = dict(
-            iw=max(f.sz_iw() for f in functions),
-            w=max(f.sz_w() for f in functions),
-            arg=max(f.sz_arg() for f in functions),
-            res=max(f.sz_res() for f in functions),
+            IW=max(f.sz_iw() for f in functions),
+            W=max(f.sz_w() for f in functions),
+            ARG=max(f.sz_arg() for f in functions),
+            RES=max(f.sz_res() for f in functions),
         )
         with src.open("a") as f:
-            f.write(_WRAPPER.format(**sizes))
+            f.write("".join(f"\n#define DMPC_{k} {v}" for k, v in sizes.items()) + "\n")
+            f.write(f'#line 1 "{ITERATION_C}"\n' + driver)
         so = Path(tmp) / "cost.so"
-        cmd = ["gcc", "-O2", "-shared", "-fPIC", "-o", str(so), str(src)]
+        # CasADi's helpers (casadi_sq, fmin, fmax) are exported functions: in a -fPIC shared object gcc
+        # must call each through the PLT (thousands of calls per J) unless told no one interposes them;
+        # then it inlines them -- same arithmetic, bit for bit, half the time (docs/algorithm.md)
+        cmd = ["gcc", "-O2", "-fno-semantic-interposition", "-shared", "-fPIC", "-o", str(so), str(src)]
         done = subprocess.run(cmd, capture_output=True, text=True)
         if done.returncode != 0:
             raise CostError(f"compiling the cost failed ({' '.join(cmd)}):\n{done.stderr[-2000:]}")
         os.replace(so, target)  # atomic: concurrent builders race harmlessly
     print(f"dmpc: compiled the cost in {time.perf_counter() - t0:.1f} s", file=sys.stderr, flush=True)
     return target
+
+
+_BUFFERS = ("z0", "p", "lo", "hi", "u", "J", "nu", "slope", "a", "cand", "heard", "w0", "gamma", "costs", "blend",
+            "w", "ranked", "trial_u", "own")
+_COUNTERS = ("iterations", "armijo_failures", "unresolved", "eliminations", "backtracks")
+
+
+class AgentBuffers(ctypes.Structure):
+    """``dmpc_agent`` of agents/iteration.c, field for field: one agent's buffers and settings."""
+
+    _fields_ = ([(k, ctypes.c_void_p) for k in _BUFFERS]
+                + [(k, ctypes.c_double) for k in ("alpha_bar", "beta", "sigma", "rounding", "last_cost")]
+                + [(k, ctypes.c_longlong) for k in ("n", "h", "i", "max_backtracks", *_COUNTERS)])
 
 
 @lru_cache(maxsize=None)
@@ -195,10 +167,8 @@ def _load(path: str) -> ctypes.CDLL:
     lib.dmpc_cost.argtypes = [ptr] * 4
     lib.dmpc_cost_grad.argtypes = [ptr] * 5
     lib.dmpc_convex.argtypes = [ptr] * 6
-    lib.dmpc_direction.argtypes = [ptr] * 8
-    lib.dmpc_trial.argtypes = [ptr] * 6
-    lib.dmpc_check.argtypes = [ptr] * 11
-    for f in (lib.dmpc_cost, lib.dmpc_cost_grad, lib.dmpc_convex, lib.dmpc_direction, lib.dmpc_trial, lib.dmpc_check):
+    lib.dmpc_propose.argtypes = lib.dmpc_update.argtypes = [ctypes.POINTER(AgentBuffers)]
+    for f in (lib.dmpc_cost, lib.dmpc_cost_grad, lib.dmpc_convex, lib.dmpc_propose, lib.dmpc_update):
         f.restype = ctypes.c_int
     return lib
 
@@ -207,16 +177,16 @@ class CompiledCost:
     """Scaled J(z0, u) and ∇_u J for one formation, with state and parameters bound.
 
     ``u`` arrays have shape (N, H, 2); the gradient is returned in the same shape
-    (a view of an internal buffer, valid until the next call).
+    (a view of an internal buffer, valid until the next call). :meth:`iteration`
+    binds one agent's Algorithm 1 iteration, compiled in the same library.
     """
 
     def __init__(self, n: int, horizon: int, dt: float, variant: str, params: np.ndarray):
         if len(params) != CostParameters.size(n):
             raise ValueError(f"cost parameters: expected {CostParameters.size(n)} values, got {len(params)}")
         self.n, self.horizon = n, horizon
-        lib = _load(str(build_library(n, horizon, dt, variant)))
+        self._lib = lib = _load(str(build_library(n, horizon, dt, variant)))
         self._cost, self._cost_grad, self._convex = lib.dmpc_cost, lib.dmpc_cost_grad, lib.dmpc_convex
-        self._direction, self._trial, self._check = lib.dmpc_direction, lib.dmpc_trial, lib.dmpc_check
         self._z0 = np.zeros(3 * n)
         self._p = np.array(params, dtype=float)
         self._scale = float(CostParameters.unpack(self._p, n).scale)  # read per step by the agent
@@ -227,19 +197,11 @@ class CompiledCost:
         self._w = np.zeros(n)
         self._out = np.zeros(n + 1)
         self._lo, self._hi = np.full(2, -np.inf), np.full(2, np.inf)
-        self._nu, self._slope, self._a = np.zeros((n, horizon, 2)), np.zeros(n), np.zeros(n)
-        self._cand, self._heard = np.zeros((n, horizon, 2)), np.zeros(n)
-        self._recovered, self._blend = np.zeros((n, horizon, 2)), np.zeros((n, horizon, 2))
-        names = ("_z0", "_p", "_u", "_J", "_g", "_gamma", "_w", "_out", "_lo", "_hi", "_nu", "_slope", "_a",
-                 "_cand", "_heard", "_recovered", "_blend")
-        a = {k: ctypes.c_void_p(getattr(self, k).ctypes.data) for k in names}  # bound once, passed per call
+        a = {k: ctypes.c_void_p(getattr(self, k).ctypes.data) for k in ("_z0", "_p", "_u", "_J", "_g", "_gamma",
+                                                                          "_w", "_out")}  # bound once
         self._args_cost = (a["_z0"], a["_u"], a["_p"], a["_J"])
         self._args_grad = (a["_z0"], a["_u"], a["_p"], a["_J"], a["_g"])
         self._args_convex = (a["_z0"], a["_u"], a["_gamma"], a["_w"], a["_p"], a["_out"])
-        self._args_direction = (a["_z0"], a["_u"], a["_p"], a["_lo"], a["_hi"], a["_J"], a["_nu"], a["_slope"])
-        self._args_trial = (a["_z0"], a["_u"], a["_nu"], a["_a"], a["_p"], a["_J"])
-        self._args_check = (a["_z0"], a["_u"], a["_cand"], a["_heard"], a["_w"], a["_p"], a["_lo"], a["_hi"],
-                            a["_recovered"], a["_out"], a["_blend"])
 
     @property
     def parameters(self) -> CostParameters:
@@ -254,7 +216,7 @@ class CompiledCost:
         self._z0[:] = np.asarray(z, dtype=float).ravel()
 
     def set_bounds(self, lower: np.ndarray, upper: np.ndarray) -> None:
-        """Bind the input box U_i = [lower, upper] (per (v, ω)) that :meth:`direction` projects onto."""
+        """Bind the input box U_i = [lower, upper] (per (v, ω)) that the iteration projects onto."""
         self._lo[:], self._hi[:] = lower, upper
 
     def value(self, u: np.ndarray) -> float:
@@ -280,42 +242,49 @@ class CompiledCost:
             raise CostError("evaluating the convex-like check failed")
         return self._out.copy()
 
-    def direction(self, u: np.ndarray) -> tuple[float, np.ndarray, np.ndarray]:
-        """J̃(u), every robot's projected-gradient direction ν_j = P(u_j − ∇_j J̃) − u_j (eq. 13)
-        and slope ∇_j J̃ᵀν_j, (N,). ν and the slopes are views of internal buffers, valid until
-        the next call; :meth:`trial_value` steps along this ν from this u.
-        """
-        np.copyto(self._u, u)
-        if self._direction(*self._args_direction):
-            raise CostError("evaluating the descent direction failed")
-        return self._J.item(), self._nu, self._slope
+    def iteration(self, i: int, view: np.ndarray, settings: ControllerSettings) -> "CompiledIteration":
+        """Agent i's iteration (agents/iteration.c) on ``view``, at this cost's state and bounds."""
+        return CompiledIteration(self, i, view, settings)
 
-    def trial_value(self, i: int, alpha: float) -> float:
-        """J̃ with robot i's inputs at u_i + α ν_i, the u and ν of the latest :meth:`direction`."""
-        self._a[i] = alpha
-        failed = self._trial(*self._args_trial)
-        self._a[i] = 0.0
-        if failed:
-            raise CostError("evaluating an Armijo trial failed")
-        return self._J.item()
 
-    def check_inputs(self) -> tuple[np.ndarray, np.ndarray]:
-        """The buffers :meth:`check` reads ũ (N, H, 2) and heard (N,) from, to be filled in place."""
-        return self._cand, self._heard
+class CompiledIteration:
+    """One agent's Algorithm 1 iteration in C: :meth:`propose` (eq. 13-16), :meth:`update` (eq. 17-20).
 
-    def check(self, u: np.ndarray, cand: np.ndarray, heard: np.ndarray,
-              w: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """The convex-like check (eq. 17-18) from received candidates ũ (N, H, 2) in one call.
+    Holds the numpy buffers that the C ``dmpc_agent`` points into; ``view`` is the
+    agent's u^[p], read and updated in place. Fill :attr:`cand` and :attr:`heard`
+    before :meth:`update`. The counters of :data:`_COUNTERS` are read from :attr:`buffers`.
+    """
 
-        ``heard[j]`` is 1 for a robot whose candidate arrived, 0 for one that counts as
-        not moved. Returns γ (clipped to the bounds of :meth:`set_bounds`, recovered with
-        w_j = 1/N), the costs of :meth:`convex_costs` at that γ and w, and u + Σ_j w_j γ_j;
-        views of internal buffers, valid until the next call.
-        """
-        np.copyto(self._u, u)
-        np.copyto(self._cand, cand)
-        np.copyto(self._heard, heard)
-        np.copyto(self._w, w)
-        if self._check(*self._args_check):
+    def __init__(self, cost: CompiledCost, i: int, view: np.ndarray, settings: ControllerSettings):
+        n, h = cost.n, cost.horizon
+        if view.shape != (n, h, 2) or view.dtype != np.float64 or not view.flags.c_contiguous:
+            raise ValueError(f"the view must be a C-contiguous float64 array of shape {(n, h, 2)}")
+        self.cand, self.heard, self.w0 = np.zeros((n, h, 2)), np.zeros(n), np.full(n, 1.0 / n)
+        self.own = np.zeros((h, 2))
+        arrays = dict(z0=cost._z0, p=cost._p, lo=cost._lo, hi=cost._hi, u=view, J=np.zeros(1),
+                      nu=np.zeros((n, h, 2)), slope=np.zeros(n), a=np.zeros(n), cand=self.cand, heard=self.heard,
+                      w0=self.w0, gamma=np.zeros((n, h, 2)), costs=np.zeros(n + 1), blend=np.zeros((n, h, 2)),
+                      w=np.zeros(n), ranked=np.zeros(n), trial_u=np.zeros((n, h, 2)), own=self.own)
+        self._arrays = arrays  # kept alive: the C struct holds their addresses
+        self.buffers = AgentBuffers(**{k: arrays[k].ctypes.data for k in _BUFFERS}, alpha_bar=settings.alpha_bar,
+                                    beta=settings.beta, sigma=settings.sigma, last_cost=math.nan, n=n, h=h, i=i,
+                                    max_backtracks=settings.max_backtracks)
+        self._ref = ctypes.byref(self.buffers)
+        self._propose, self._update = cost._lib.dmpc_propose, cost._lib.dmpc_update
+
+    def propose(self, rounding: float) -> np.ndarray:
+        """The own candidate u_i^[p+1] (a new array); J̃'s rounding level is ``rounding``·sqrt(J̃)."""
+        self.buffers.rounding = rounding
+        if self._propose(self._ref):
+            raise CostError("evaluating the descent direction or an Armijo trial failed")
+        return self.own.copy()
+
+    def update(self) -> None:
+        """The convex-like check on :attr:`cand`/:attr:`heard`; the view takes the result."""
+        if self._update(self._ref):
             raise CostError("evaluating the convex-like check failed")
-        return self._recovered, self._out, self._blend
+
+    @property
+    def last_cost(self) -> float:
+        """Scaled J̃ of the view after the latest call."""
+        return self.buffers.last_cost

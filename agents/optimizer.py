@@ -14,7 +14,7 @@ worst-direction elimination, eq. 17-20).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Mapping, Optional
 
 import numpy as np
@@ -39,13 +39,17 @@ class IterationStats:
 
 @dataclass
 class DistributedOptimizer:
-    """Algorithm 1 for agent ``i`` of ``n``, over the compiled scaled cost."""
+    """Algorithm 1 for agent ``i`` of ``n``, over the compiled scaled cost.
+
+    The iteration itself runs in C (agents/iteration.c, bound by
+    :class:`agents.costfn.CompiledIteration`): this class keeps the view and the
+    time step, and hands the iteration its candidates.
+    """
 
     i: int
     n: int
     cost: CompiledCost
     settings: ControllerSettings
-    stats: IterationStats = field(default_factory=IterationStats)
 
     def __post_init__(self) -> None:
         s = self.settings
@@ -53,15 +57,25 @@ class DistributedOptimizer:
         self.lower = np.array([s.bounds.v[0], s.bounds.omega[0]])
         self.upper = np.array([s.bounds.v[1], s.bounds.omega[1]])
         self.view = np.zeros((self.n, self.horizon, 2))  # u^[p] of every robot, as seen here
-        self.last_cost = np.nan  # scaled J̃ of the view after the latest update
         self._started = False
         self.cost.set_bounds(self.lower, self.upper)
-        self._cand, self._heard = self.cost.check_inputs()  # filled in place by update()
-        self._w0 = np.full(self.n, 1.0 / self.n)
+        self._iteration = self.cost.iteration(self.i, self.view, s)
+        self._cand, self._heard = self._iteration.cand, self._iteration.heard  # filled in place by update()
         p = self.cost.parameters
         self._rounding_per_metre = EPS * math.sqrt(p.scale * p.q[1])  # see _rounding_level
         self._scale = self.cost.scale
         self._rounding = 0.0
+
+    @property
+    def stats(self) -> IterationStats:
+        """The iteration's counters so far."""
+        b = self._iteration.buffers
+        return IterationStats(b.iterations, b.armijo_failures, b.unresolved, b.eliminations, b.backtracks)
+
+    @property
+    def last_cost(self) -> float:
+        """Scaled J̃ of the view after the latest propose or update (NaN before the first)."""
+        return self._iteration.last_cost
 
     # -- time step -------------------------------------------------------------------------
     def start_step(self, z: np.ndarray) -> None:
@@ -86,12 +100,14 @@ class DistributedOptimizer:
 
     # -- one iteration ---------------------------------------------------------------------
     def propose(self) -> np.ndarray:
-        """Own candidate u_i^[p+1] = u_i^[p] + w_i α_i ν_i with w_i = 1/N (eq. 13-16)."""
-        j0, nu, slopes = self.cost.direction(self.view)  # ν = P(u - ∇J̃) - u, ∇_i J̃ᵀν_i ≤ 0
-        self.last_cost = j0
-        alpha = self._armijo(j0, slopes.item(self.i))
-        self.stats.iterations += 1
-        return self.view[self.i] + (alpha / self.n) * nu[self.i]
+        """Own candidate u_i^[p+1] = u_i^[p] + w_i α_i ν_i with w_i = 1/N (eq. 13-16).
+
+        ν = P(u − ∇J̃) − u; α = ᾱβ^q is the largest step with J̃(u) − J̃(u_i + αν_i) ≥ −σα∇J̃ᵀν
+        (eq. 14), else 0. The search ends early once the required decrease is below
+        J̃'s rounding level (:meth:`_rounding_level`): no α from there on can show a
+        decrease that is not noise.
+        """
+        return self._iteration.propose(self._rounding)
 
     def _rounding_level(self, j0: float) -> float:
         """The least rounding error of J̃ = j0 at the bound state (docs/algorithm.md).
@@ -102,31 +118,6 @@ class DistributedOptimizer:
         """
         return self._rounding * math.sqrt(j0)
 
-    def _armijo(self, j0: float, slope: float) -> float:
-        """Largest α = ᾱβ^q with J̃(u) - J̃(u_i + αν) ≥ -σ α ∇J̃ᵀν (eq. 14), else 0.
-
-        The search ends early once the required decrease -σα∇J̃ᵀν is below the
-        rounding level of J̃: no α from there on can show a decrease that is not noise.
-        """
-        s = self.settings
-        if slope >= 0.0:  # already stationary within the bounds
-            return 0.0
-        floor = self._rounding_level(j0)
-        alpha = s.alpha_bar
-        for q in range(s.max_backtracks):
-            required = -s.sigma * alpha * slope
-            if required < floor:
-                self.stats.unresolved += 1
-                self.stats.backtracks += q
-                return 0.0
-            if j0 - self.cost.trial_value(self.i, alpha) >= required:
-                self.stats.backtracks += q
-                return alpha
-            alpha *= s.beta
-        self.stats.armijo_failures += 1
-        self.stats.backtracks += s.max_backtracks
-        return 0.0
-
     def update(self, candidates: Mapping[int, Optional[np.ndarray]]) -> None:
         """Take everyone's (decoded) candidate and run the convex-like check (eq. 17-20).
 
@@ -134,37 +125,13 @@ class DistributedOptimizer:
         included), or None if nothing new arrived: then γ_j = 0 and the view of
         u_j stays. Received candidates are clipped to the bounds; each step is
         recovered from this agent's own view, γ_j = (u_j^[p+1] - u_j^[p]) / w_j.
+        If J̃(u + Σ w_j γ_j) > Σ w_j J̃(ũ_j), the worst directions are removed until
+        it is not (eq. 19-20).
         """
-        n, u, cand, heard = self.n, self.view, self._cand, self._heard
-        for j in range(n):
+        cand, heard = self._cand, self._heard
+        for j in range(self.n):
             c = candidates.get(j)
             heard[j] = c is not None
             if c is not None:
                 cand[j] = c
-        gamma, costs, blended = self.cost.check(u, cand, heard, self._w0)
-        j_single, j_new = costs[:n], costs.item(n)  # J̃(ũ_j): only robot j takes its full step
-        if j_new > float(self._w0 @ j_single):
-            w, j_new = self._eliminate(j_single, gamma)
-            u += w[:, None, None] * gamma
-        else:
-            np.copyto(u, blended)
-        self.last_cost = j_new
-
-    def _eliminate(self, j_single: np.ndarray, gamma: np.ndarray) -> tuple[np.ndarray, float]:
-        """Remove the worst directions until J̃(u + Σ w_j γ_j) ≤ Σ w_j J̃(ũ_j) (eq. 19-20).
-
-        With one direction k left, u + γ_k is ũ_k and its cost is J̃(ũ_k), already known.
-        """
-        w, ranked = self._w0.copy(), j_single.copy()
-        for left in range(self.n - 1, 0, -1):
-            worst = int(ranked.argmax())
-            ranked[worst] = -np.inf
-            w[worst] = 0.0
-            w /= np.add.reduce(w)  # w.sum() without its Python wrapper
-            self.stats.eliminations += 1
-            if left == 1:
-                return w, float(j_single[w.argmax()])
-            j_new = self.cost.value(self.view + w[:, None, None] * gamma)
-            if j_new <= float(w @ j_single):
-                break
-        return w, j_new
+        self._iteration.update()

@@ -42,7 +42,7 @@ import numpy as np
 import cosim.wiring
 from agents.costfn import CompiledCost, CostError, _functions
 from agents.formation import FormationTask
-from agents.optimizer import DistributedOptimizer
+from agents.optimizer import DistributedOptimizer, IterationStats
 from agents.settings import ControllerSettings, Weights
 from cosim.config import load_scenario, validate_scenario
 from cosim.engines.inproc import run_inproc
@@ -88,10 +88,14 @@ class LegacyCost(CompiledCost):
 
 
 class LegacyOptimizer(DistributedOptimizer):
-    """Algorithm 1 as it was: Armijo bounded only by max_backtracks, the check on numpy masks."""
+    """Algorithm 1 as it was: in Python, Armijo bounded only by max_backtracks, the check on numpy masks."""
+
+    last_cost = float("nan")  # plain attributes here, where the C iteration has read-only properties
+    stats = None
 
     def __post_init__(self):
         super().__post_init__()
+        self.stats = IterationStats()
         self._trial, self._gamma = np.zeros_like(self.view), np.zeros_like(self.view)
 
     def propose(self):
@@ -193,23 +197,24 @@ def per_iteration(opt_cls, cost_cls, n: int, count: int, repeats: int) -> float:
 
 
 def compiled_calls(n: int, count: int, repeats: int) -> float:
-    """Best-of-repeats seconds of the compiled calls of one agent-iteration alone (direction, one
-    Armijo trial, the convex-like check; pre-bound ctypes, no Python around them): the floor under
-    :func:`per_iteration` that no change to the Python layer can go below."""
+    """Best-of-repeats seconds of one agent-iteration's two C calls alone (``dmpc_propose``,
+    ``dmpc_update`` of agents/iteration.c through the bound ctypes struct, no Python around them):
+    the floor under :func:`per_iteration` that no change to the Python layer can go below."""
     task = FormationTask((0.0, 0.0, 0.0), circle_offsets(n))
     cost = CompiledCost(n, CTRL.horizon, CTRL.dt, CTRL.cost_variant, task.cost_parameters(Weights(), CTRL.cost_scale))
     opt = DistributedOptimizer(0, n, cost, CTRL)
     rng = np.random.default_rng(n)
     opt.start_step(np.column_stack([rng.uniform(-5, 5, (n, 2)), rng.uniform(-3, 3, n)]))
+    it, start = opt._iteration, opt.view.copy()
     opt.update({j: opt.view[j] + 0.001 for j in range(n)})  # fills the check's inputs
-    calls = [(cost._direction, cost._args_direction), (cost._trial, cost._args_trial),
-             (cost._check, cost._args_check)]
+    calls = [(it._propose, it._ref), (it._update, it._ref)]
     best = np.inf
     for _ in range(repeats):
         t = time.process_time()
         for _ in range(count):
-            for f, args in calls:
-                f(*args)
+            opt.view[:] = start  # as per_iteration: every iteration from the same view
+            for f, ref in calls:
+                f(ref)
         best = min(best, (time.process_time() - t) / count)
     return best
 

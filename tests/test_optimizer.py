@@ -161,3 +161,51 @@ def test_search_ends_when_no_decrease_can_be_resolved():
     start = o.view[0].copy()
     np.testing.assert_array_equal(o.propose(), start)  # no step, and no trial evaluated
     assert (o.stats.unresolved, o.stats.armijo_failures, o.stats.backtracks) == (1, 0, 0)
+
+
+def reference_iteration(o: DistributedOptimizer, others: dict) -> tuple[np.ndarray, np.ndarray, int]:
+    """Eq. 13-20 transcribed in numpy over J and ∇J alone: (own candidate, view after update, eliminations)."""
+    u, i, n, s = o.view.copy(), o.i, o.n, CTRL
+    j0, g = o.cost.value_and_gradient(u)
+    nu = np.clip(u[i] - g[i], LO, HI) - u[i]
+    slope, alpha = float(np.vdot(g[i], nu)), 0.0
+    if slope < 0:
+        a = s.alpha_bar
+        for _ in range(s.max_backtracks):
+            if -s.sigma * a * slope < o._rounding_level(j0):
+                break
+            trial = u.copy()
+            trial[i] += a * nu
+            if j0 - o.cost.value(trial) >= -s.sigma * a * slope:
+                alpha = a
+                break
+            a *= s.beta
+    own = u[i] + alpha / n * nu
+    gamma = np.zeros_like(u)
+    for j, c in {i: own, **others}.items():
+        gamma[j] = (np.clip(c, LO, HI) - u[j]) * n
+    singles = np.array([o.cost.value(u + np.eye(n)[j][:, None, None] * gamma) for j in range(n)])
+    w, eliminated = np.full(n, 1.0 / n), 0
+    while np.count_nonzero(w) > 1 and o.cost.value(u + w[:, None, None] * gamma) > w @ singles:
+        w[np.argmax(np.where(w > 0, singles, -np.inf))] = 0.0
+        w /= w.sum()
+        eliminated += 1
+    return own, u + w[:, None, None] * gamma, eliminated
+
+
+def test_the_compiled_iteration_follows_eq_13_to_20():
+    """agents/iteration.c against a numpy transcription of Algorithm 1 over J and ∇J, peers missing and
+    far-off candidates included, so that both outcomes of the convex-like check occur."""
+    outcomes = set()
+    for seed in range(30):
+        opts, _ = formation(3, seed)
+        o, rng = opts[0], np.random.default_rng(1000 + seed)
+        others = {j: o.view[j] + rng.normal(0, 0.3 * (seed % 3), (H, 2)) for j in (1, 2) if rng.random() > 0.2}
+        own, view, eliminated = reference_iteration(o, others)
+        before = o.stats.eliminations
+        np.testing.assert_allclose(o.propose(), own, rtol=1e-12, atol=1e-15)
+        o.update({0: own, **others})
+        np.testing.assert_allclose(o.view, view, rtol=1e-12, atol=1e-15)
+        assert o.stats.eliminations - before == eliminated
+        outcomes.add(eliminated > 0)
+    assert outcomes == {True, False}

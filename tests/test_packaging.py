@@ -51,7 +51,7 @@ def test_the_installed_package_holds_its_data(installed):
     for rel in ("cosim/configs/scenarios/paper_example_n2.yaml", "cosim/configs/networks/lab_wifi.yaml",
                 "cosim/configs/models/autoencoder.json", "cosim/configs/models/autoencoder.npz",
                 "fmus/Unicycle.mo", "fmus/DiffDriveRobot.mo", "fmus/templates/fmu_core.h",
-                "netem/messages.idl", "dmpc/errors.py", "training/fit.py"):
+                "netem/messages.idl", "agents/iteration.c", "dmpc/errors.py", "training/fit.py"):
         assert (installed / rel).is_file(), rel
 
 
