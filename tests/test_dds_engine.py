@@ -235,3 +235,26 @@ def test_realtime_pacing_keeps_one_dt_per_step():
     assert abs(rec.wall_time_s - 5.0) <= 0.05 * 5.0
     # an ideal network and fast agents: the same numbers as lock-step
     assert np.max(np.abs(rec.poses - ref.poses)) <= 1e-12
+
+
+def test_dds_points_of_a_sweep_run_one_at_a_time_and_equal_inproc(tmp_path):
+    """Issue 10 item 2: ``engine: dds`` may be swept. Two pool workers, but one dds run per host at a time
+    (each with its own domain lease); lossless lock-step, so every dds row equals its inproc row."""
+    from cosim.cli import main as dmpc
+
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(json.dumps({"name": "dds_in_sweep", "base": "paper_example_n2",
+                                "set": ["duration_s=5", "plant={model: exact_unicycle}"],
+                                "grid": {"engine": ["inproc", "dds"], "codec.dtype": ["float64", "float16"]}}))
+    assert dmpc(["sweep", str(spec), "--workers", "2", "--out", str(tmp_path / "sweep")]) == 0
+    table = pd.read_parquet(tmp_path / "sweep" / "table.parquet")
+    assert len(table) == 4 and table["error"].isna().all() and table["complete"].all()
+    dds = table[table["engine"] == "dds"].sort_values("dds.started_unix")
+    assert len(dds) == 2
+    assert dds["dds.ended_unix"].iloc[0] <= dds["dds.started_unix"].iloc[1]  # not side by side
+    assert dds["dds.domain_id"].notna().all()
+    same = ["final_cost", "received_fraction", "final_position_error_m.0", "final_position_error_m.1", "steps"]
+    for dtype in ("float64", "float16"):
+        rows = table[table["codec.dtype"] == dtype].set_index("engine")
+        assert rows.loc["dds", same].tolist() == rows.loc["inproc", same].tolist(), dtype
+        assert rows.loc["dds", "received_fraction"] == 1.0

@@ -167,7 +167,7 @@ def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Opti
     children: list[_Child] = []
     events: list[dict] = []  # fault events the launcher saw: children that exited early
     failure: Optional[str] = None
-    t0 = clock()
+    t0, started_unix = clock(), time.time()
     with DomainLease(domain_id) as lease:
         node = LauncherNode(roster, domain_id=lease.domain_id, run_id=run_id, network=network)
         common = ["--domain", str(lease.domain_id), "--run-id", run_id, "--ready-timeout", f"{ready_timeout_s:g}",
@@ -221,6 +221,8 @@ def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Opti
         "pacing": s.pacing,
         "launch_to_ready_s": ready_s,
         "total_wall_time_s": clock() - t0,
+        "started_unix": started_unix,  # when the run held the host (a sweep runs one dds run at a time)
+        "ended_unix": time.time(),
         "exit_codes": {ch.name: ch.poll() for ch in children},
         "input_misses": sim.get("input_misses"),
         "late_inputs": sim.get("late_inputs"),
