@@ -206,7 +206,8 @@ def compiled_calls(n: int, count: int, repeats: int) -> float:
     rng = np.random.default_rng(n)
     opt.start_step(np.column_stack([rng.uniform(-5, 5, (n, 2)), rng.uniform(-3, 3, n)]))
     it, start = opt._iteration, opt.view.copy()
-    opt.update({j: opt.view[j] + 0.001 for j in range(n)})  # fills the check's inputs
+    # one iteration as per_iteration runs it, which leaves the same candidates in the check's inputs
+    opt.update({0: opt.propose(), **{j: start[j] + 0.001 for j in range(1, n)}})
     calls = [(it._propose, it._ref), (it._update, it._ref)]
     best = np.inf
     for _ in range(repeats):
