@@ -13,7 +13,8 @@ time for the N = 2 paper example inproc, ≥ 250x for N = 6.
 
 The closed loop is also measured on the tree as it was before the faster loop
 around the optimizer (gate, policies, codec, bus: :data:`BASELINE`) and before the
-second round of it (fewer copies, shared decoding: :data:`BEFORE`), each extracted
+second round of it (fewer copies, shared decoding: :data:`BEFORE`) and before the iteration
+moved into C (:data:`PYTHON_ITERATION`), each extracted
 with ``git archive`` into a temporary directory and run by this script in a child
 process (``--worker``), by turns with this tree's repeats, so that a loaded machine's
 swings hit every tree alike; this tree is run in such a child process too, since a fresh
@@ -54,6 +55,8 @@ ROOT = Path(__file__).resolve().parents[1]
 BASELINE = "4b82dfb"
 #: main before the second round (issue 10, item 6): fewer copies and wrappers, shared decoding
 BEFORE = "e1bfe64"
+#: main before the iteration moved into C (agents/iteration.c), with the Python iteration
+PYTHON_ITERATION = "1aed3b1"
 
 
 class LegacyCost(CompiledCost):
@@ -314,7 +317,7 @@ def main() -> None:
         bar = f"  standard ≤ 25 µs: {verdict(fast <= 25e-6)}" if n == 2 else ""
         print(f"{n:>3} {fast * 1e6:>8.1f}µs {old * 1e6:>8.1f}µs {old / fast:>7.2f}x {slow * 1e6:>14.0f}µs "
               f"{floor * 1e6:>12.1f}µs{bar}")
-    cases, revs = scenarios(), (BASELINE, BEFORE)
+    cases, revs = scenarios(), (BASELINE, BEFORE, PYTHON_ITERATION)
     print(f"closed loop, inproc, exact plant (best of {args.repeats}; the code paths interleaved, and by turns "
           f"with the trees of {' and '.join(revs)} in child processes)")
     figs: dict[tuple[str, str], tuple] = {}  # (code path or commit, scenario) -> wall, CPU, final cost, digest
