@@ -36,6 +36,7 @@ from __future__ import annotations
 import functools
 import math
 import random
+from bisect import bisect_right
 from collections import deque
 from dataclasses import dataclass
 from typing import Optional
@@ -297,6 +298,9 @@ class WifiChannel:
         self.free = -math.inf
         self.since: Optional[float] = None  # when the first frame started
         self.busy: dict[str, float] = {n: -math.inf for n in names}  # when each station's last frame ends
+        # the same ends, ascending: a frame ends at the channel's free time, which never decreases, so the newest
+        # end goes last and the stations busy after t are a tail found by bisection
+        self._ends: list[float] = list(self.busy.values())
         self._starts: dict[str, deque] = {n: deque() for n in names}
         self.backoff: dict[str, float] = {n: -math.inf for n in names}  # when each one's post-backoff is over
         self.load = self._background_busy()
@@ -398,7 +402,8 @@ class WifiChannel:
                 return [None] * n, free
         others = 0
         if free > t:  # on an idle medium nobody has a frame; else those whose last frame ends after t
-            others = [until > t for until in busy.values()].count(True) - (busy[src] > t)
+            ends = self._ends
+            others = len(ends) - bisect_right(ends, t) - (busy[src] > t)
         probs, times, tail, first_ok, lone_s = tab
         draw, a, ok1 = self.rng.random, times[others], first_ok[others]
         lone = others == 0
@@ -450,6 +455,8 @@ class WifiChannel:
         st.airtime_s = airtime
         st.frames += frames
         st.attempts += attempts_sum
+        self._ends.remove(busy[src])
+        self._ends.append(free)
         self.free = busy[src] = free
         self.backoff[src] = back
         return out, free
