@@ -222,6 +222,7 @@ class Link:
         self.delay_s = profile.delay_ms / 1e3
         self.jitter_s = profile.jitter_ms / 1e3
         self._normal = profile.jitter_distribution == "normal"
+        self._uniform = self.jitter_s != 0.0 and not self._normal  # the common jitter: one test per packet
         # uniform jitter as random.uniform(-j, j) draws it, a + (b - a)·U, without its call per packet
         self._jitter_low, self._jitter_span = -self.jitter_s, self.jitter_s - -self.jitter_s
         self.reorder = profile.reorder
@@ -276,12 +277,10 @@ class Link:
         if loss.draws and loss.lost():
             st.lost += 1
             return None
-        jitter = 0.0
-        if self.jitter_s:
-            if self._normal:
-                jitter = self._jitter_rng.gauss(0.0, self.jitter_s)
-            else:
-                jitter = self._jitter_low + self._jitter_span * self._jitter_draw()
+        if self._uniform:
+            jitter = self._jitter_low + self._jitter_span * self._jitter_draw()
+        else:
+            jitter = self._jitter_rng.gauss(0.0, self.jitter_s) if self.jitter_s else 0.0
         # max(t_send, ...) and max(t, last), written out: each returns its first argument unless the second is larger
         t = t_sent + delay + jitter
         if not t > t_send:

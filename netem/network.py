@@ -147,9 +147,8 @@ class Network(LinkedNetwork):
         link the profile's events, loss and delay from the end of its reception."""
         channel, multicast = self.channel, self._multicast
         arrivals = channel.transmit(t, src, per_packet, dsts, multicast)
-        for _ in range(packets - 1):  # a fragmented sample arrives with its last packet, if every one does
-            more = channel.transmit(t, src, per_packet, dsts, multicast)
-            arrivals = [None if a is None or b is None else max(a, b) for a, b in zip(arrivals, more)]
+        if packets > 1:  # a fragmented sample arrives with its last packet, if every one does
+            arrivals = self._fragments(t, src, per_packet, dsts, packets, arrivals)
         heap, order = self._heap, self._order
         for (dst, ln), t_air in zip(links, arrivals):
             if t_air is None:
@@ -161,6 +160,15 @@ class Network(LinkedNetwork):
             t_d = ln.transmit(t, wire, t_air, t_sim)
             if t_d is not None:
                 heappush(heap, _delivery(Delivery, (t_d, next(order), dst, topic, item, t)))
+
+    def _fragments(self, t: float, src: str, per_packet: int, dsts: list[str], packets: int,
+                   arrivals: list[Optional[float]]) -> list[Optional[float]]:
+        """The arrivals of a sample whose first packet arrived at ``arrivals``: its other packets, each on the
+        air after it, and the sample's arrival with its last one (None if any was lost)."""
+        for _ in range(packets - 1):
+            more = self.channel.transmit(t, src, per_packet, dsts, self._multicast)
+            arrivals = [None if a is None or b is None else max(a, b) for a, b in zip(arrivals, more)]
+        return arrivals
 
     def run_until(self, t: float) -> list[Delivery]:
         """The deliveries of the earliest instant ≤ ``t`` (all of them, in order), or [] if none."""

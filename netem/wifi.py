@@ -418,12 +418,13 @@ class WifiChannel:
             self.since = max(t, free)
         aligned = self._aligned and free > -math.inf
         out = []
-        frames = attempts_sum = 0
+        frames, attempts_sum = n, 0  # frames: those put on the air (a tail-dropped one is taken off)
         airtime = st.airtime_s
         for _ in range(n):
             if starts is not None and len(starts) >= limit:
                 st.queue_dropped += 1
                 out.append(None)
+                frames -= 1
                 continue
             u = draw()
             if group:
@@ -448,7 +449,6 @@ class WifiChannel:
                 starts.append(start)
             back = end + (ifs + draw() * wait // 1 * slot) * pause
             out.append(end - tail if ok else None)
-            frames += 1
             attempts_sum += attempts
             airtime += end - start
             free = end
