@@ -151,9 +151,8 @@ class Server:
 # -- one link -------------------------------------------------------------------------------------
 @dataclass
 class LinkStats:
-    """What one link (or a set of links) did."""
+    """What one link (or a set of links) did: each packet offered to it, once, as its outcome."""
 
-    packets: int = 0
     delivered: int = 0
     lost: int = 0
     queue_dropped: int = 0
@@ -161,8 +160,14 @@ class LinkStats:
     wire_bytes: int = 0
     latency_sum_s: float = 0.0
 
+    @property
+    def packets(self) -> int:
+        """The packets offered: every one was delivered, lost, tail-dropped or dropped by an outage (a sum,
+        not a counter: one update less per packet)."""
+        return self.delivered + self.lost + self.queue_dropped + self.outage
+
     def add(self, other: "LinkStats") -> None:
-        for f in ("packets", "delivered", "lost", "queue_dropped", "outage", "wire_bytes", "latency_sum_s"):
+        for f in ("delivered", "lost", "queue_dropped", "outage", "wire_bytes", "latency_sum_s"):
             setattr(self, f, getattr(self, f) + getattr(other, f))
 
     def as_dict(self) -> dict:
@@ -245,7 +250,6 @@ class Link:
         (default: ``t_send``).
         """
         st = self.stats
-        st.packets += 1
         st.wire_bytes += wire
         if self._pass:  # (after a shared medium: from the end of the packet's transmission)
             st.delivered += 1

@@ -132,7 +132,6 @@ class Network(LinkedNetwork):
         if first is None:  # the sender's queue for the medium was full
             for _, ln in links:
                 st = ln.stats
-                st.packets += 1
                 st.wire_bytes += wire
                 st.queue_dropped += 1
             return
@@ -153,7 +152,6 @@ class Network(LinkedNetwork):
         for (dst, ln), t_air in zip(links, arrivals):
             if t_air is None:
                 st = ln.stats
-                st.packets += 1
                 st.wire_bytes += wire
                 st.lost += 1
                 continue

@@ -258,7 +258,6 @@ class Ns3Network(LinkedNetwork):
         for key, ln in self._links.items():
             st = LinkStats()
             st.add(ln.stats)
-            st.packets += lost.get(key, 0)
             st.lost += lost.get(key, 0)
             counts.append((key, st))
         return {**link_stats(counts),
