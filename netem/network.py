@@ -76,6 +76,19 @@ class LinkedNetwork:
         """When the next known delivery happens (None: none pending)."""
         return self._heap[0][0] if self._heap else None
 
+    def run_until(self, t: float) -> list[Delivery]:
+        """The known deliveries of the earliest instant ≤ ``t`` (all of them, in order), or [] if none."""
+        heap = self._heap
+        if not heap:
+            return []
+        first = heap[0][0]
+        if first > t:
+            return []
+        out = [heappop(heap)]
+        while heap and heap[0][0] == first:
+            out.append(heappop(heap))
+        return out
+
 
 class Network(LinkedNetwork):
     """The links and the medium of one run (``profile`` for every data topic it lists)."""
@@ -168,13 +181,6 @@ class Network(LinkedNetwork):
             arrivals = [None if a is None or b is None else max(a, b) for a, b in zip(arrivals, more)]
         return arrivals
 
-    def run_until(self, t: float) -> list[Delivery]:
-        """The deliveries of the earliest instant ≤ ``t`` (all of them, in order), or [] if none."""
-        heap = self._heap
-        if not heap or heap[0][0] > t:
-            return []
-        return pop_instant(heap)
-
     def stats(self) -> dict[str, Any]:
         """Per receiving node and topic: totals over the links into it; and the medium's counts."""
         out = link_stats((key, ln.stats) for key, ln in self._links.items())
@@ -183,15 +189,6 @@ class Network(LinkedNetwork):
         if self.channel is not None:
             out["medium"] = {"model": "wifi", **self.channel.stats_dict()}
         return out
-
-
-def pop_instant(heap: list[Delivery]) -> list[Delivery]:
-    """Pop every delivery of the earliest instant from a heap of deliveries."""
-    first = heap[0][0]
-    out = [heappop(heap)]
-    while heap and heap[0][0] == first:
-        out.append(heappop(heap))
-    return out
 
 
 def link_stats(links: Iterable[tuple[tuple[str, str, str], LinkStats]]) -> dict[str, Any]:

@@ -35,7 +35,7 @@ from typing import Any, Optional
 
 from dmpc.errors import ConfigError, RunError
 from netem.links import IPV4_BYTES, UDP_BYTES, LinkStats, derive_seed, packets_of, wire_bytes
-from netem.network import Delivery, LinkedNetwork, link_stats, pop_instant
+from netem.network import Delivery, LinkedNetwork, link_stats
 from netem.settings import NetworkProfile, WifiMedium
 from netem.topology import SIM, Roster
 
@@ -235,8 +235,9 @@ class Ns3Network(LinkedNetwork):
         """The deliveries of the earliest instant ≤ t, simulating ns-3 up to it; [] if there is none."""
         heap, ch = self._heap, self.channel
         while True:
-            if heap and heap[0][0] <= ch.now:
-                return pop_instant(self._heap)
+            due = super().run_until(ch.now)  # what ns-3 has delivered by now
+            if due:
+                return due
             limit = min(t, heap[0][0]) if heap else t
             if limit == math.inf:
                 if not self._flight:
