@@ -151,9 +151,8 @@ class Server:
 # -- one link -------------------------------------------------------------------------------------
 @dataclass
 class LinkStats:
-    """What one link (or a set of links) did."""
+    """What one link (or a set of links) did: each packet offered to it, once, as its outcome."""
 
-    packets: int = 0
     delivered: int = 0
     lost: int = 0
     queue_dropped: int = 0
@@ -161,8 +160,14 @@ class LinkStats:
     wire_bytes: int = 0
     latency_sum_s: float = 0.0
 
+    @property
+    def packets(self) -> int:
+        """The packets offered: every one was delivered, lost, tail-dropped or dropped by an outage (a sum,
+        not a counter: one update less per packet)."""
+        return self.delivered + self.lost + self.queue_dropped + self.outage
+
     def add(self, other: "LinkStats") -> None:
-        for f in ("packets", "delivered", "lost", "queue_dropped", "outage", "wire_bytes", "latency_sum_s"):
+        for f in ("delivered", "lost", "queue_dropped", "outage", "wire_bytes", "latency_sum_s"):
             setattr(self, f, getattr(self, f) + getattr(other, f))
 
     def as_dict(self) -> dict:
@@ -222,6 +227,7 @@ class Link:
         self.delay_s = profile.delay_ms / 1e3
         self.jitter_s = profile.jitter_ms / 1e3
         self._normal = profile.jitter_distribution == "normal"
+        self._uniform = self.jitter_s != 0.0 and not self._normal  # the common jitter: one test per packet
         # uniform jitter as random.uniform(-j, j) draws it, a + (b - a)·U, without its call per packet
         self._jitter_low, self._jitter_span = -self.jitter_s, self.jitter_s - -self.jitter_s
         self.reorder = profile.reorder
@@ -244,7 +250,6 @@ class Link:
         (default: ``t_send``).
         """
         st = self.stats
-        st.packets += 1
         st.wire_bytes += wire
         if self._pass:  # (after a shared medium: from the end of the packet's transmission)
             st.delivered += 1
@@ -276,12 +281,10 @@ class Link:
         if loss.draws and loss.lost():
             st.lost += 1
             return None
-        jitter = 0.0
-        if self.jitter_s:
-            if self._normal:
-                jitter = self._jitter_rng.gauss(0.0, self.jitter_s)
-            else:
-                jitter = self._jitter_low + self._jitter_span * self._jitter_draw()
+        if self._uniform:
+            jitter = self._jitter_low + self._jitter_span * self._jitter_draw()
+        else:
+            jitter = self._jitter_rng.gauss(0.0, self.jitter_s) if self.jitter_s else 0.0
         # max(t_send, ...) and max(t, last), written out: each returns its first argument unless the second is larger
         t = t_sent + delay + jitter
         if not t > t_send:

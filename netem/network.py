@@ -76,6 +76,19 @@ class LinkedNetwork:
         """When the next known delivery happens (None: none pending)."""
         return self._heap[0][0] if self._heap else None
 
+    def run_until(self, t: float) -> list[Delivery]:
+        """The known deliveries of the earliest instant ≤ ``t`` (all of them, in order), or [] if none."""
+        heap = self._heap
+        if not heap:
+            return []
+        first = heap[0][0]
+        if first > t:
+            return []
+        out = [heappop(heap)]
+        while heap and heap[0][0] == first:
+            out.append(heappop(heap))
+        return out
+
 
 class Network(LinkedNetwork):
     """The links and the medium of one run (``profile`` for every data topic it lists)."""
@@ -132,7 +145,6 @@ class Network(LinkedNetwork):
         if first is None:  # the sender's queue for the medium was full
             for _, ln in links:
                 st = ln.stats
-                st.packets += 1
                 st.wire_bytes += wire
                 st.queue_dropped += 1
             return
@@ -147,14 +159,12 @@ class Network(LinkedNetwork):
         link the profile's events, loss and delay from the end of its reception."""
         channel, multicast = self.channel, self._multicast
         arrivals = channel.transmit(t, src, per_packet, dsts, multicast)
-        for _ in range(packets - 1):  # a fragmented sample arrives with its last packet, if every one does
-            more = channel.transmit(t, src, per_packet, dsts, multicast)
-            arrivals = [None if a is None or b is None else max(a, b) for a, b in zip(arrivals, more)]
+        if packets > 1:  # a fragmented sample arrives with its last packet, if every one does
+            arrivals = self._fragments(t, src, per_packet, dsts, packets, arrivals)
         heap, order = self._heap, self._order
         for (dst, ln), t_air in zip(links, arrivals):
             if t_air is None:
                 st = ln.stats
-                st.packets += 1
                 st.wire_bytes += wire
                 st.lost += 1
                 continue
@@ -162,12 +172,14 @@ class Network(LinkedNetwork):
             if t_d is not None:
                 heappush(heap, _delivery(Delivery, (t_d, next(order), dst, topic, item, t)))
 
-    def run_until(self, t: float) -> list[Delivery]:
-        """The deliveries of the earliest instant ≤ ``t`` (all of them, in order), or [] if none."""
-        heap = self._heap
-        if not heap or heap[0][0] > t:
-            return []
-        return pop_instant(heap)
+    def _fragments(self, t: float, src: str, per_packet: int, dsts: list[str], packets: int,
+                   arrivals: list[Optional[float]]) -> list[Optional[float]]:
+        """The arrivals of a sample whose first packet arrived at ``arrivals``: its other packets, each on the
+        air after it, and the sample's arrival with its last one (None if any was lost)."""
+        for _ in range(packets - 1):
+            more = self.channel.transmit(t, src, per_packet, dsts, self._multicast)
+            arrivals = [None if a is None or b is None else max(a, b) for a, b in zip(arrivals, more)]
+        return arrivals
 
     def stats(self) -> dict[str, Any]:
         """Per receiving node and topic: totals over the links into it; and the medium's counts."""
@@ -177,15 +189,6 @@ class Network(LinkedNetwork):
         if self.channel is not None:
             out["medium"] = {"model": "wifi", **self.channel.stats_dict()}
         return out
-
-
-def pop_instant(heap: list[Delivery]) -> list[Delivery]:
-    """Pop every delivery of the earliest instant from a heap of deliveries."""
-    first = heap[0][0]
-    out = [heappop(heap)]
-    while heap and heap[0][0] == first:
-        out.append(heappop(heap))
-    return out
 
 
 def link_stats(links: Iterable[tuple[tuple[str, str, str], LinkStats]]) -> dict[str, Any]:
