@@ -13,8 +13,11 @@
 
 #include <math.h>
 
-static casadi_int dmpc_iw[DMPC_IW + 1];
-static casadi_real dmpc_w[DMPC_W + 1];
+/* CasADi's work arrays (for SX functions it keeps its intermediates in locals: sizes 0 today).
+ * Thread-local, because ctypes releases the GIL: runs in threads of one process (a Dask worker
+ * with several threads) may call this library at the same time. */
+static _Thread_local casadi_int dmpc_iw[DMPC_IW + 1];
+static _Thread_local casadi_real dmpc_w[DMPC_W + 1];
 
 /* -- flat-pointer entry points (ctypes needs no pointer arrays per call) ------------ */
 
