@@ -109,3 +109,14 @@ def test_max_runtime_below_the_duration_is_refused_naming_the_field(paper_exact)
 
     with pytest.raises(ConfigError, match="max_runtime_s=4 s is below duration_s=5 s"):
         validate_scenario({**paper_exact.model_dump(mode="json"), "duration_s": 5.0, "max_runtime_s": 4.0})
+
+
+def test_a_dds_run_may_last_until_its_runtime_limit_before_its_processes_give_up(paper_exact):
+    """The processes' timeout (3 T + 60 s) once cut the paper-table runs of T = 200 s at 660 s, before
+    their limit of 5 T = 1000 s: the row said "timeout" where the run had only been slow."""
+    from cosim.engines.roles import run_timeout
+
+    doc = {**paper_exact.model_dump(mode="json"), "duration_s": 200.0}
+    assert run_timeout(validate_scenario(doc)) == 3 * 200.0 + 60.0
+    for limit in (300.0, 1000.0, 5000.0):
+        assert run_timeout(validate_scenario({**doc, "max_runtime_s": limit})) >= limit + 60.0

@@ -42,7 +42,7 @@ from pathlib import Path
 from typing import Callable, Optional
 
 from cosim.config import Scenario, dump_scenario
-from cosim.engines.roles import READY_TIMEOUT_S, faults_section, recover_trajectory, relayed
+from cosim.engines.roles import READY_TIMEOUT_S, faults_section, recover_trajectory, relayed, run_timeout
 from cosim.record import RunRecord
 from cosim.recorder import assemble_record, merge_parts
 from cosim.security import run_nodes, secured
@@ -149,7 +149,7 @@ def run_dds(s: Scenario, progress: Optional[Progress] = None, *, domain_id: Opti
     temp directory; :func:`cosim.runner.run_scenario` puts it beside the run directory, so that even a
     launcher killed with SIGKILL leaves its data where the user looks). SIGTERM ends the run like Ctrl-C:
     the run directory is still written, marked incomplete."""
-    timeout_s = timeout_s if timeout_s is not None else 3.0 * s.duration_s + 60.0
+    timeout_s = timeout_s if timeout_s is not None else run_timeout(s)
     roster = Roster(s.n, recorders=1)
     # security: refused without the plugins and checked for every node before anything starts
     network = secured(DdsNetwork.loopback(roster.agents + 2 + roster.recorders + 4), s.security, run_nodes(s))

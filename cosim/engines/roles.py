@@ -22,9 +22,12 @@ import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Optional
+from typing import TYPE_CHECKING, Optional
 
 from dmpc.errors import DmpcError
+
+if TYPE_CHECKING:
+    from cosim.config import Scenario
 
 log = logging.getLogger(__name__)
 
@@ -54,8 +57,14 @@ class ProcessOptions:
         peers = self.peers or (("127.0.0.1",) if self.interface == "lo" else ())
         return DdsNetwork(self.interface, tuple(peers), max_participants=n_agents + 2 + self.recorders + 4)
 
-    def run_timeout(self, duration_s: float) -> float:
-        return self.timeout_s if self.timeout_s is not None else 3.0 * duration_s + 60.0
+    def run_timeout(self, s: Scenario) -> float:
+        return self.timeout_s if self.timeout_s is not None else run_timeout(s)
+
+
+def run_timeout(s: Scenario) -> float:
+    """How long a dds run's processes wait before they give up: 3 T + 60 s, and past a runtime limit
+    (``max_runtime_s``) if the scenario sets one, so that a run stops at its limit and not at this."""
+    return max(3.0 * s.duration_s, s.max_runtime_s or 0.0) + 60.0
 
 
 def network_of(opts: "ProcessOptions", n_agents: int):
@@ -214,7 +223,7 @@ def run_medium_process(s, opts: ProcessOptions, network) -> int:
     try:
         relay.wait_matched(opts.ready_timeout_s)
         relay.announce(ReadyState.READY)
-        error = relay.serve(opts.ready_timeout_s + opts.run_timeout(s.duration_s))
+        error = relay.serve(opts.ready_timeout_s + opts.run_timeout(s))
         code = 1 if error else 0
     except BaseException as err:  # noqa: BLE001 - every failure signs off with its reason
         error, code = _failure(err)
@@ -258,7 +267,7 @@ def run_recorder_process(s, opts, network, ident: int = 0, out: Path | None = No
             tap.announce(ReadyState.READY)
         except RunStopped as err:  # stopped during start-up: still collect what there is
             error, code = f"stopped during start-up: {err}", 1
-        end = t0 + opts.ready_timeout_s + opts.run_timeout(s.duration_s)
+        end = t0 + opts.ready_timeout_s + opts.run_timeout(s)
         while tap.stop is None and tap.lost is None and clock() < end:
             tap.idle(0.1)
             recording.tick()
