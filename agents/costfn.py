@@ -170,6 +170,10 @@ def _load(path: str) -> ctypes.CDLL:
     lib.dmpc_propose.argtypes = lib.dmpc_update.argtypes = [ctypes.POINTER(AgentBuffers)]
     for f in (lib.dmpc_cost, lib.dmpc_cost_grad, lib.dmpc_convex, lib.dmpc_propose, lib.dmpc_update):
         f.restype = ctypes.c_int
+    lib.dmpc_agent_size.restype = ctypes.c_longlong
+    if lib.dmpc_agent_size() != ctypes.sizeof(AgentBuffers):  # a field added on one side only
+        raise CostError(f"{path}: dmpc_agent has {lib.dmpc_agent_size()} bytes, its mirror AgentBuffers "
+                        f"{ctypes.sizeof(AgentBuffers)}: agents/iteration.c and agents/costfn.py disagree")
     return lib
 
 

@@ -60,6 +60,9 @@ typedef struct {
   long long iterations, armijo_failures, unresolved, eliminations, backtracks;
 } dmpc_agent;
 
+/* sizeof(dmpc_agent): agents/costfn.py checks its mirror against it when it loads the library. */
+CASADI_SYMBOL_EXPORT long long dmpc_agent_size(void) { return (long long)sizeof(dmpc_agent); }
+
 /* Largest α = ᾱβ^q with J~(u) − J~(u_i + αν_i) ≥ −σα∇J~ᵀν (eq. 14), else 0. The search ends
  * early once the required decrease is below J~'s rounding level: no α from there on can show
  * a decrease that is not noise. Returns < 0 if the cost could not be evaluated. */

@@ -209,3 +209,20 @@ def test_the_compiled_iteration_follows_eq_13_to_20():
         assert o.stats.eliminations - before == eliminated
         outcomes.add(eliminated > 0)
     assert outcomes == {True, False}
+
+
+def test_a_struct_mirror_out_of_step_with_the_c_is_refused(monkeypatch):
+    """agents/iteration.c's dmpc_agent and its ctypes mirror must agree field for field, or the C writes
+    through the wrong pointers; a field added on one side only is caught when the library loads."""
+    import ctypes
+
+    import agents.costfn as costfn
+
+    path = str(costfn.build_library(2, H, CTRL.dt, CTRL.cost_variant))
+
+    class Longer(costfn.AgentBuffers):
+        _fields_ = [("extra", ctypes.c_double)]
+
+    monkeypatch.setattr(costfn, "AgentBuffers", Longer)
+    with pytest.raises(costfn.CostError, match="dmpc_agent has .* bytes, its mirror AgentBuffers"):
+        costfn._load.__wrapped__(path)
