@@ -75,7 +75,10 @@ def _part_files(out_dir: Path, topic: str) -> list[Path]:
 
 def merge_parts(out_dir: Path) -> dict[str, Path]:
     """Join each topic's part files into ``samples_<topic>.parquet`` (a recorder that was killed leaves
-    its parts: every one a whole file); returns file name -> path of the topic files written."""
+    its parts: every one a whole file, and perhaps the ``.tmp`` of the part it was writing, which goes);
+    returns file name -> path of the topic files written."""
+    for half in Path(out_dir).glob("samples_*.part-*.parquet.tmp"):
+        half.unlink()
     out = {}
     for topic in COLUMNS:
         parts = _part_files(out_dir, topic)

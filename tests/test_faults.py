@@ -186,7 +186,9 @@ def test_killed_simulator_leaves_the_steps_done_from_the_recorder_samples(tmp_pa
 def test_killed_recorder_the_formation_goes_on_and_the_capture_is_incomplete(tmp_path):
     s = paper(engine="dds", duration_s=100)
     ref = run_inproc(paper(duration_s=100))
-    sched = Schedule((lambda run: run.k >= 100 and any(run.samples.glob("samples_pose.part-*")), kill("recorder")))
+    # a whole part, not the .tmp of one being written (killed then, the recorder leaves no pose file)
+    sched = Schedule((lambda run: run.k >= 100 and any(run.samples.glob("samples_pose.part-*.parquet")),
+                      kill("recorder")))
     rec = run_dds(s, monitor=sched, work_dir=tmp_path)
     sm = rec.summary()
     assert rec.complete, rec.error
@@ -196,6 +198,7 @@ def test_killed_recorder_the_formation_goes_on_and_the_capture_is_incomplete(tmp
     # what it wrote before it died is kept, joined, and is the run's: poses of the steps it saw
     poses = pd.read_parquet(rec.files["samples_pose.parquet"]).drop_duplicates(["k", "robot"])
     assert 0 < len(poses) < 2 * (s.steps + 1)
+    assert not list(rec.files["samples_pose.parquet"].parent.glob("*.tmp"))  # no half-written part is left
     k, r = poses.k.to_numpy(), poses.robot.to_numpy()
     assert np.array_equal(poses[["x", "y", "theta"]].to_numpy(), ref.poses[k, r])
 

@@ -107,3 +107,18 @@ def _pose_parts(root: Path, timeout_s: float) -> list[Path]:
             return parts
         time.sleep(0.05)
     raise AssertionError("the recorder wrote no part file")
+
+
+def test_joining_a_killed_recorders_parts_keeps_the_whole_ones_and_drops_the_half_written(tmp_path):
+    """A recorder killed while writing leaves its whole parts and the .tmp of the one it was writing."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from cosim.recorder import merge_parts
+
+    for j, ks in enumerate(([0, 1], [2, 3]), start=1):
+        pq.write_table(pa.table({"k": ks}), tmp_path / f"samples_pose.part-{j:06d}.parquet")
+    (tmp_path / "samples_pose.part-000003.parquet.tmp").write_bytes(b"PAR1 half a file")
+    out = merge_parts(tmp_path)
+    assert pd.read_parquet(out["samples_pose.parquet"]).k.tolist() == [0, 1, 2, 3]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["samples_pose.parquet"]
