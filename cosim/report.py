@@ -33,6 +33,11 @@ TITLES = {
     "terminal_cdf": ("Terminal deviation in y^R", "section 5.1, figure of the CDFs"),
     "horizon": ("Six-robot parallel parking: learned codes vs a shorter horizon", "section 5.2"),
     "network": ("Compression on a constrained network", "section 5.3, the embedded-hardware tables (p̄ = 3, 10)"),
+    "embedded": ("Embedded hardware over Wi-Fi: the analytic 802.11 model", "section 5.3, tables 3 and 4"),
+    "embedded_dds": ("Embedded hardware over Wi-Fi: real processes on dds, wall clock", "section 5.3, tables 3 and 4"),
+    "embedded_20s": ("Embedded hardware over Wi-Fi: three backends side by side, T = 20 s",
+                     "section 5.3, tables 3 and 4"),
+    "wifi_validation": ("The analytic 802.11 model against ns-3", "beyond the paper (issue 9)"),
     "codec_table": ("Every codec and code length", "beyond the paper"),
     "codec_pick": ("The smallest codec that works (dmpc codec pick)", "beyond the paper"),
 }
