@@ -124,8 +124,10 @@ def _wait_for_acks(writer: DataWriter, timeout_s: float) -> bool:
 _ANY = SampleState.Any | ViewState.Any | InstanceState.Any
 #: a watched peer counts as lost this long after its last sign of life. Cyclone's own threads assert the
 #: liveliness of its heartbeat writer, so a busy peer stays alive and a killed one (or one whose host went
-#: away) is lost; measured on loopback: noticed 0.8 s after a SIGKILL with a 1 s lease
-ALIVE_LEASE_S = 1.5
+#: away) is lost; measured on loopback: noticed 0.8 s after a SIGKILL with a 1 s lease. 1.5 s was too short
+#: on a loaded host: a secured run beside two CPU hogs and four intruders lost its live simulator after
+#: 96 steps (tests/test_security.py); 2.5 s still tells a killed simulator within 5 s (tests/test_faults.py)
+ALIVE_LEASE_S = 2.5
 #: a process that did not run for a lease watches its peers afresh; each must show itself within this, s
 REWATCH_S = 4 * ALIVE_LEASE_S
 #: how often a node looks at the liveliness of the peers it watches, s
