@@ -256,7 +256,7 @@ class CompiledIteration:
 
     Holds the numpy buffers that the C ``dmpc_agent`` points into; ``view`` is the
     agent's u^[p], read and updated in place. Fill :attr:`cand` and :attr:`heard`
-    before :meth:`update`. The counters of :data:`_COUNTERS` are read from :attr:`buffers`.
+    before :meth:`update`. :meth:`counters` reads the iteration's counters.
     """
 
     def __init__(self, cost: CompiledCost, i: int, view: np.ndarray, settings: ControllerSettings):
@@ -292,3 +292,7 @@ class CompiledIteration:
     def last_cost(self) -> float:
         """Scaled J̃ of the view after the latest call."""
         return self.buffers.last_cost
+
+    def counters(self) -> dict[str, int]:
+        """The C's counters so far, by name (:data:`_COUNTERS`)."""
+        return {k: getattr(self.buffers, k) for k in _COUNTERS}

@@ -69,8 +69,7 @@ class DistributedOptimizer:
     @property
     def stats(self) -> IterationStats:
         """The iteration's counters so far."""
-        b = self._iteration.buffers
-        return IterationStats(b.iterations, b.armijo_failures, b.unresolved, b.eliminations, b.backtracks)
+        return IterationStats(**self._iteration.counters())
 
     @property
     def last_cost(self) -> float:
