@@ -246,7 +246,7 @@ class CompiledCost:
             raise CostError("evaluating the convex-like check failed")
         return self._out.copy()
 
-    def iteration(self, i: int, view: np.ndarray, settings: ControllerSettings) -> "CompiledIteration":
+    def iteration(self, i: int, view: np.ndarray, settings: ControllerSettings) -> CompiledIteration:
         """Agent i's iteration (agents/iteration.c) on ``view``, at this cost's state and bounds."""
         return CompiledIteration(self, i, view, settings)
 

@@ -216,7 +216,7 @@ def test_a_struct_mirror_out_of_step_with_the_c_is_refused(monkeypatch):
     through the wrong pointers; a field added on one side only is caught when the library loads."""
     import ctypes
 
-    import agents.costfn as costfn
+    from agents import costfn
 
     path = str(costfn.build_library(2, H, CTRL.dt, CTRL.cost_variant))
 
