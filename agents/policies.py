@@ -26,7 +26,7 @@ order: the ``dds`` engine then reproduces ``inproc`` bit for bit.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Callable, Iterable, Union
+from typing import Callable, Iterable, Optional, Union
 
 from agents.settings import ControllerSettings, PolicySettings
 from dmpc.errors import RunError
@@ -142,13 +142,14 @@ class WaitPolicy(_Gathering):
 
 
 class NoWaitPolicy(_Gathering):
-    """Keep the real-time budget: at most ``deadline_s`` (default δt/p̄) per iteration."""
+    """Keep the real-time budget: at most ``deadline_s`` (default τ/p̄, τ the step's tick) per iteration."""
 
     name = "no-wait"
 
-    def __init__(self, settings: PolicySettings, controller: ControllerSettings):
+    def __init__(self, settings: PolicySettings, controller: ControllerSettings, tick_s: Optional[float] = None):
+        """``tick_s``: the clock time of a step (default δt; less in a run faster than real time)."""
         super().__init__()
-        self.deadline_s = settings.deadline_s or controller.dt / controller.iterations
+        self.deadline_s = settings.deadline_s or (tick_s or controller.dt) / controller.iterations
         self.stats = PolicyStats()
 
     def gather(self, k: int, p: int, peers: list[int], inbox: Inbox, now: Clock, own: Candidate,
@@ -171,7 +172,7 @@ class NoWaitPolicy(_Gathering):
 Policy = Union[WaitPolicy, NoWaitPolicy]
 
 
-def make_policy(settings: PolicySettings, controller: ControllerSettings) -> Policy:
+def make_policy(settings: PolicySettings, controller: ControllerSettings, tick_s: Optional[float] = None) -> Policy:
     if settings.name == "wait":
         return WaitPolicy(settings)
-    return NoWaitPolicy(settings, controller)
+    return NoWaitPolicy(settings, controller, tick_s)

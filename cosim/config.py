@@ -72,6 +72,9 @@ class Scenario(BaseModel):
     pacing: Pacing = Field("lockstep", description="lockstep: a step as soon as every input is in; realtime: "
                                                    "one step per δt, late inputs held; realtime-wait: at least "
                                                    "δt per step and never before every input (the paper's)")
+    realtime_factor: float = Field(1.0, gt=0.0, le=1000.0, description="a paced run (realtime, realtime-wait) "
+                                   "ticks every δt / realtime_factor on its clock: > 1 runs faster than real "
+                                   "time, on a pace the agents can keep (lockstep is not paced)")
     robots: list[Pose] = Field(min_length=2, max_length=MAX_ROBOTS, description="initial pose of each robot")
     formation: FormationSettings
     controller: ControllerSettings = ControllerSettings()
@@ -92,9 +95,14 @@ class Scenario(BaseModel):
             )
         if self.engine == "dds" and self.network.backend == "ns3":
             raise ValueError("network.backend: ns3 runs on engine: inproc only (docs/ns3-backend.md)")
-        if self.max_runtime_s is not None and self.max_runtime_s < self.duration_s:
-            raise ValueError(f"max_runtime_s={self.max_runtime_s:g} s is below duration_s={self.duration_s:g} s: "
-                             "no run could reach its end")
+        if self.realtime_factor != 1.0 and self.pacing == "lockstep":
+            raise ValueError(f"realtime_factor={self.realtime_factor:g} needs pacing: realtime or realtime-wait "
+                             "(a lockstep run is not paced: it goes as fast as its agents)")
+        paced_s = self.duration_s / self.realtime_factor
+        if self.max_runtime_s is not None and self.max_runtime_s < paced_s:
+            scaled = f" / realtime_factor={self.realtime_factor:g} = {paced_s:g} s" if self.realtime_factor != 1 else ""
+            raise ValueError(f"max_runtime_s={self.max_runtime_s:g} s is below duration_s={self.duration_s:g} s"
+                             f"{scaled}: no run could reach its end")
         c = self.controller
         if c.dt < MIN_DT_S:
             raise ValueError(f"controller.dt={c.dt:g} s is below the smallest supported step {MIN_DT_S:g} s")
@@ -124,6 +132,11 @@ class Scenario(BaseModel):
     @property
     def steps(self) -> int:
         return int(round(self.duration_s / self.controller.dt))
+
+    @property
+    def tick_s(self) -> float:
+        """The run's clock time per step under pacing: δt / realtime_factor."""
+        return self.controller.dt / self.realtime_factor
 
 
 # -- 1. names -----------------------------------------------------------------------------------

@@ -7,9 +7,12 @@ publishes the new poses")::
     publish z(k) of every robot
     collect u_i(k|k) of every robot
         lockstep:  until all are in (bounded by ``input_timeout_s``: a timeout fails the run)
-        realtime:  until the tick t0 + (k+1)·δt; a robot whose input is missing keeps
+        realtime:  until the tick t0 + (k+1)·τ; a robot whose input is missing keeps
                    its previous one (zero-order hold, as a motor controller would), counted
     z(k+1) = plant.step(k, u(k))
+
+The tick τ of a paced run is δt on its clock, or δt / ``realtime_factor``: a
+realtime-wait run at factor 4 takes a quarter of T of wall clock on dds.
 
 What a robot whose input stops coming means is the scenario's ``faults`` section
 (:class:`FaultSettings`, docs/configuration.md): ``on_lost_robot: stop`` fails the
@@ -124,11 +127,13 @@ class Simulator:
                  pacing: Pacing, input_timeout_s: float,
                  pose_resend_s: Optional[float] = None, on_step: Optional[Callable[[int], None]] = None,
                  input_bounds: Optional[tuple[np.ndarray, np.ndarray]] = None,
-                 faults: Optional[FaultSettings] = None, max_runtime_s: Optional[float] = None):
+                 faults: Optional[FaultSettings] = None, max_runtime_s: Optional[float] = None,
+                 tick_s: Optional[float] = None):
         """``input_bounds``: (lower, upper) of (v, ω); an input outside them, or not finite, or of an
         unknown robot, is refused and counted (no controller of the run can have sent it).
         ``faults``: what a robot whose input stops coming means (default: the run fails).
-        ``max_runtime_s``: the run stops (:class:`RuntimeLimit`) when its clock reaches it (None: never)."""
+        ``max_runtime_s``: the run stops (:class:`RuntimeLimit`) when its clock reaches it (None: never).
+        ``tick_s``: the clock time of a paced step (default δt; δt / realtime_factor of the scenario)."""
         self.plant, self.now = plant, now
         self.faults = faults or FaultSettings()
         self.carry_on = self.faults.on_lost_robot == "carry_on"
@@ -136,6 +141,7 @@ class Simulator:
         self._silent = [0] * n  # consecutive steps without the robot's input
         self.input_bounds = input_bounds
         self.n, self.steps, self.dt, self.pacing = n, steps, dt, pacing
+        self.tick_s = tick_s or dt
         self.input_timeout_s, self.pose_resend_s = input_timeout_s, pose_resend_s
         self.on_step = on_step
         self.max_runtime_s = max_runtime_s
@@ -161,7 +167,7 @@ class Simulator:
                 yield from self._publish(k, z)
                 got = yield from self._collect(k, t0)
                 if self.pacing == "realtime-wait":
-                    yield from self._hold(k, t_step + self.dt)
+                    yield from self._hold(k, t_step + self.tick_s)
                 u = hold.copy()
                 for i in range(n):
                     m = got.get(i)
@@ -191,7 +197,7 @@ class Simulator:
         res.held_inputs[i] += 1
         self._silent[i] += 1
         realtime = self.pacing == "realtime"
-        limit = max(1, math.ceil(self.faults.hold_s / self.dt - 1e-9)) if realtime else 1
+        limit = max(1, math.ceil(self.faults.hold_s / self.tick_s - 1e-9)) if realtime else 1
         if i not in self._lost and self._silent[i] >= limit:
             if not self.carry_on:
                 raise RobotLost(f"simulator: robot {i} lost at step {k}: no input for {self.faults.hold_s:g} s "
@@ -236,7 +242,7 @@ class Simulator:
         t = self.now()
         realtime = self.pacing == "realtime"
         bound = self.faults.hold_s if self.carry_on else self.input_timeout_s
-        deadline = min(t0 + (k + 1) * self.dt if realtime else t + bound, self._limit_at)
+        deadline = min(t0 + (k + 1) * self.tick_s if realtime else t + bound, self._limit_at)
         resend = self.pose_resend_s
         next_resend = t + resend if resend else float("inf")
         got: dict[int, Input] = {}

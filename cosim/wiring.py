@@ -53,7 +53,7 @@ def make_agent_loop(s: Scenario, i: int, now: Clock, start_bound_s: float = 0.0)
     """Robot i's control loop (``start_bound_s``: extra time the first poses may take, e.g. start-up)."""
     net = s.network
     return AgentLoop(
-        make_agent(s, i), make_policy(s.policy, s.controller), now, steps=s.steps,
+        make_agent(s, i), make_policy(s.policy, s.controller, s.tick_s), now, steps=s.steps,
         iterations=s.controller.iterations, first_pose_timeout_s=start_bound_s + step_bound_s(s),
         pose_timeout_s=step_bound_s(s), linger_s=step_bound_s(s),
         # while waiting for the next poses, re-send only what someone may be stuck on:
@@ -73,4 +73,5 @@ def make_simulator(s: Scenario, plant: Plant, now: Clock, input_timeout_s: Optio
     return Simulator(plant, now, n=s.n, steps=s.steps, dt=s.controller.dt, pacing=s.pacing,
                      input_timeout_s=input_timeout_s or step_bound_s(s),
                      pose_resend_s=(s.policy.resend_ms / 1e3) if net.can_lose and "pose" in net.topics else None,
-                     on_step=on_step, input_bounds=bounds, faults=s.faults, max_runtime_s=s.max_runtime_s)
+                     on_step=on_step, input_bounds=bounds, faults=s.faults, max_runtime_s=s.max_runtime_s,
+                     tick_s=s.tick_s)

@@ -111,6 +111,23 @@ def test_max_runtime_below_the_duration_is_refused_naming_the_field(paper_exact)
         validate_scenario({**paper_exact.model_dump(mode="json"), "duration_s": 5.0, "max_runtime_s": 4.0})
 
 
+def test_a_realtime_factor_paces_only_paced_runs_and_scales_the_runtime_bound(paper_exact):
+    from dmpc.errors import ConfigError
+
+    doc = {**paper_exact.model_dump(mode="json"), "duration_s": 8.0}
+    with pytest.raises(ConfigError, match="realtime_factor=4 needs pacing: realtime or realtime-wait"):
+        validate_scenario({**doc, "realtime_factor": 4.0})
+    fast = validate_scenario({**doc, "pacing": "realtime-wait", "realtime_factor": 4.0, "max_runtime_s": 2.0})
+    assert fast.tick_s == paper_exact.controller.dt / 4
+    with pytest.raises(ConfigError, match=r"below duration_s=8 s / realtime_factor=4 = 2 s"):
+        validate_scenario({**doc, "pacing": "realtime", "realtime_factor": 4.0, "max_runtime_s": 1.9})
+    # on the emulated clock: a quarter of T, the trajectory of the unpaced run (the agents keep the pace)
+    a = inproc.run_inproc(validate_scenario({**doc, "pacing": "realtime-wait"}))
+    b = inproc.run_inproc(fast)
+    assert b.emulated_runtime_s == pytest.approx(a.emulated_runtime_s / 4, rel=1e-9)
+    assert np.array_equal(a.poses, b.poses)
+
+
 def test_a_dds_run_may_last_until_its_runtime_limit_before_its_processes_give_up(paper_exact):
     """The processes' timeout (3 T + 60 s) once cut the paper-table runs of T = 200 s at 660 s, before
     their limit of 5 T = 1000 s: the row said "timeout" where the run had only been slow."""

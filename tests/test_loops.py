@@ -122,6 +122,22 @@ def test_realtime_wait_takes_at_least_dt_per_step_and_never_moves_without_every_
     assert np.array_equal(s2.result.poses, s.result.poses)  # the same inputs: the same trajectory
 
 
+def test_a_paced_run_ticks_every_dt_over_the_realtime_factor_and_its_steps_stay_dt():
+    """realtime_factor 4: a tick of δt/4 on the clock; the plant still steps δt, the trajectory is the same."""
+    base = Robots({0: 0.01, 1: 0.01})
+    s = sim(base, "realtime-wait")
+    base.run(s.run())
+    fast = Robots({0: 0.01, 1: 0.01})
+    s4 = sim(fast, "realtime-wait", tick_s=0.25 / 4)
+    fast.run(s4.run())
+    assert s4.result.end_time == pytest.approx(4 * 0.0625) and s4.result.input_misses == 0
+    assert np.array_equal(s4.result.poses, s.result.poses)
+    late = Robots({0: 0.01, 1: 0.1})  # 0.1 s > the tick: realtime at factor 4 holds robot 1's input
+    s_rt = sim(late, "realtime", tick_s=0.0625)
+    late.run(s_rt.run())
+    assert s_rt.result.input_misses >= 3 and late.t == pytest.approx(4 * 0.0625)
+
+
 def test_max_runtime_stops_a_run_whose_clock_reaches_it_and_keeps_its_steps():
     """Robot 1 needs 0.4 s per step (the run would take 1.6 s); a limit of 1.0 s stops it in step 2."""
     full = Robots({0: 0.01, 1: 0.4})
