@@ -162,13 +162,12 @@ class RunStopped(RunError):
         self.reason, self.source = reason, source
 
 
-#: added to every domain's configuration (:mod:`netem.ddsconfig`): how long deleting a writer waits for
-#: unacknowledged samples. :meth:`Node.flush` has already waited for every reader that is alive; Cyclone's
-#: default of 1 s per writer only waits for dead ones (measured: 2 s to delete an agent whose simulator died)
-#: and the participant lease: a process frozen for 10 s (issue 11) must stay matched, so what it missed is
-#: repaired when it resumes (Cyclone's default lease of 10 s dropped it; its last report never arrived)
+#: added to every domain's configuration (:mod:`netem.ddsconfig`, which sets the lease and watermark):
+#: how long deleting a writer waits for unacknowledged samples. :meth:`Node.flush` has already waited for
+#: every reader that is alive; Cyclone's default of 1 s per writer only waits for dead ones (measured: 2 s
+#: to delete an agent whose simulator died)
 _OWN_XML = ('<CycloneDDS><Domain Id="any"><Internal><WriterLingerDuration>50ms</WriterLingerDuration>'
-            '</Internal><Discovery><LeaseDuration>30s</LeaseDuration></Discovery></Domain></CycloneDDS>')
+            '</Internal></Domain></CycloneDDS>')
 
 # One Cyclone domain object per domain id and process: a second Domain(id) in the same
 # process fails, and participants of one process share the domain's configuration.

@@ -144,8 +144,11 @@ READER_SAMPLES = 20_000
 #: request came after the sample had left the writer's history. Now a missed sample is impossible
 #: by construction: if the readers fall this far behind, the writer blocks until they catch up.
 WRITER_SAMPLES = 100_000
-#: how long a write may wait for slow readers before it fails (naming the writer)
-WRITE_BLOCKING = duration(seconds=10)
+#: how long a write may wait for slow readers before it fails (naming the writer). Longer than the
+#: participant lease (netem/ddsconfig.py): a write blocked by a killed reader that still looks matched
+#: is released when the lease drops that reader, before this bound
+WRITE_BLOCKING_S = 40.0
+WRITE_BLOCKING = duration(seconds=WRITE_BLOCKING_S)
 #: candidates, poses and inputs: reliable, volatile, KeepAll with resource limits
 DATA_QOS = Qos(
     Policy.Reliability.Reliable(WRITE_BLOCKING),

@@ -10,6 +10,10 @@ to ``Domain(id, xml)``:
 - :meth:`DdsNetwork.peers` (real robots, e.g. Raspberry Pis on Wi-Fi): a named
   interface and the explicit list of the other hosts, multicast off.
 
+Both set the participant lease and the writers' flow-control watermark
+(:data:`PARTICIPANT_LEASE_S`, :data:`WHC_HIGH`): a killed reader must never make a
+live writer's reliable write time out (``netem.dds_types.WRITE_BLOCKING``).
+
 With ``security`` (a :class:`netem.dds_security.DdsSecurity`) the document also
 holds the participant's ``<Security>`` element: its identity is named by the node
 (:meth:`DdsNetwork.xml` takes the node name).
@@ -39,6 +43,22 @@ if TYPE_CHECKING:
 MAX_DOMAIN_ID = 232
 _IFACE = re.compile(r"^[A-Za-z0-9_.:-]{1,15}$")
 _HOST = re.compile(r"^[A-Za-z0-9]([A-Za-z0-9.-]{0,251}[A-Za-z0-9])?$")
+
+
+#: a participant that sent nothing for this long is dropped with its readers and writers (Cyclone's
+#: default is 10 s): a process frozen for 10 s (SIGSTOP, a starved host; tests/test_faults.py) must stay
+#: matched, so what it missed is repaired when it resumes -- dropped at 10 s, its last report never came.
+#: The price: a killed reader looks matched for this long, acknowledging nothing
+PARTICIPANT_LEASE_S = 30.0
+#: flow-control watermark of every writer's history (Cyclone's defaults: 30 kB at first, adapting up
+#: to 500 kB): a writer whose unacknowledged bytes reach it blocks until the readers catch up. At 30 kB a
+#: killed reader blocked its writers within a second and for the rest of its lease: a live agent failed
+#: "writing a candidate sample: DDS_RETCODE_TIMEOUT" after its peer was killed and restarted, another
+#: "writing a input sample" after the recorder was killed (both seen, tests/test_faults.py). 32 MB holds
+#: a lease of samples to a dead reader (lockstep N = 2 beside a dead recorder: ~1500 samples/s of
+#: ~200 B, 9 MB in 30 s), so the formation does not even stall; and should it fill, the block ends when
+#: the lease drops the dead reader, before the write bound (netem.dds_types.WRITE_BLOCKING_S)
+WHC_HIGH = "32 MB"
 
 
 class DdsConfigError(ConfigError):
@@ -102,10 +122,17 @@ class DdsNetwork:
     <Discovery>
       <ParticipantIndex>auto</ParticipantIndex>
       <MaxAutoParticipantIndex>{self.max_participants - 1}</MaxAutoParticipantIndex>
+      <LeaseDuration>{PARTICIPANT_LEASE_S:g} s</LeaseDuration>
       <Peers>
 {peers}
       </Peers>
     </Discovery>
+    <Internal>
+      <Watermarks>
+        <WhcHighInit>{WHC_HIGH}</WhcHighInit>
+        <WhcHigh>{WHC_HIGH}</WhcHigh>
+      </Watermarks>
+    </Internal>
 {security}  </Domain>
 </CycloneDDS>
 """

@@ -31,6 +31,8 @@ def test_loopback_configuration_is_loopback_only():
     assert [p.get("address") for p in root.iter("Peer")] == ["127.0.0.1"]
     assert root.find("./Domain/Discovery/MaxAutoParticipantIndex").text == "11"
     assert root.find("./Domain/Discovery/ParticipantIndex").text == "auto"
+    assert root.find("./Domain/Discovery/LeaseDuration").text == "30 s"
+    assert root.find("./Domain/Internal/Watermarks/WhcHigh").text == "32 MB"
 
 
 def test_robot_configuration_lists_the_peers_on_the_named_interface():
@@ -111,6 +113,64 @@ def test_handshake_then_stop_interrupts_a_wait(domain):
     finally:
         for node in [sim, stranger] + agents:
             node.close()
+
+
+# -- across processes --------------------------------------------------------------------------------
+
+DEAD_READER = textwrap.dedent("""
+    import sys, time
+    from netem.dds import AgentTransport
+    from netem.topology import Roster
+    tr = AgentTransport(1, Roster(2, 0), domain_id=int(sys.argv[1]), run_id=sys.argv[2])
+    r, end = tr.inputs["candidate"].reader, time.monotonic() + 30.0
+    while r.get_subscription_matched_status().current_count < 1 and time.monotonic() < end:
+        time.sleep(0.01)
+    print("matched", flush=True)
+    time.sleep(600)
+""")
+
+
+@pytest.mark.dds
+@pytest.mark.slow
+def test_a_killed_reader_never_blocks_a_live_writer_and_its_lease_drops_it(domain):
+    """A SIGKILLed reader acknowledges nothing yet looks matched until its participant lease ends. The
+    writers' watermark (netem/ddsconfig.py) holds a lease of samples for it, so a live writer at 1000
+    samples/s never blocks; at Cyclone's 30 kB default one write stalled until the lease ended (29.9 s, seen)."""
+    from netem.dds import AgentTransport
+    from netem.ddsconfig import PARTICIPANT_LEASE_S
+    from netem.dds_types import WRITE_BLOCKING_S
+    from netem.messages import Candidate
+    from netem.topology import Roster
+
+    assert WRITE_BLOCKING_S > PARTICIPANT_LEASE_S  # a block for a dead reader ends before the bound
+    run_id = f"dead{domain}"
+    tx = AgentTransport(0, Roster(2, 0), domain_id=domain, run_id=run_id)
+    reader = subprocess.Popen([sys.executable, "-c", DEAD_READER, str(domain), run_id], stdout=subprocess.PIPE,
+                              text=True)
+    try:
+        assert reader.stdout.readline().strip() == "matched"
+        w = tx._writers["candidate"]
+        end = time.monotonic() + 30.0
+        while w.get_publication_matched_status().current_count < 1 and time.monotonic() < end:
+            time.sleep(0.01)
+        reader.kill()
+        reader.wait(10)
+        t_kill, worst, dropped_after, i = time.monotonic(), 0.0, None, 0
+        while time.monotonic() - t_kill < PARTICIPANT_LEASE_S + 3.0:
+            t = time.monotonic()
+            tx.send("candidate", Candidate(sender=0, k=i, p=0, codec=1, model=0, code=bytes(320)))
+            worst, i = max(worst, time.monotonic() - t), i + 1
+            if dropped_after is None and w.get_publication_matched_status().current_count == 0:
+                dropped_after = time.monotonic() - t_kill
+            time.sleep(0.001)
+    finally:
+        if reader.poll() is None:
+            reader.kill()
+        tx.close()
+    print(f"{i} writes after the kill, the slowest {worst * 1e3:.1f} ms; the dead reader dropped after "
+          f"{dropped_after} s")
+    assert i > 2000 and worst < 1.0
+    assert dropped_after is not None and dropped_after <= PARTICIPANT_LEASE_S + 2.0
 
 
 # -- across processes: accuracy of the layer ---------------------------------------------------------
