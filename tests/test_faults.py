@@ -33,13 +33,24 @@ EXACT = {"model": "exact_unicycle"}
 CARRY_ON = {"on_lost_robot": "carry_on", "hold_s": 3.0}
 
 
+
+
+def paced(factor: float) -> dict:
+    """Lock-step waiting at ``factor`` times real time: a fault at step k lands at step k. Unpaced, the
+    N = 2 example runs ~500 steps/s, faster than the simulator's 4 progress reports a second, and a
+    fault meant for step 30 landed after the last step (seen)."""
+    return {"pacing": "realtime-wait", "realtime_factor": factor}
+
+
 def paper(**changes):
     return validate_scenario(scenario_doc("paper_example_n2", plant=EXACT, **changes))
 
 
 def no_wait(**changes):
-    """The paper example on dds, no-wait with a short deadline (a dead peer costs 0.15 s per step)."""
-    return paper(**{"engine": "dds", "policy": {"name": "no-wait", "deadline_s": 0.05}, "faults": CARRY_ON, **changes})
+    """The paper example on dds at 4x real time, no-wait with a short deadline (a dead peer costs 0.15 s
+    per step)."""
+    return paper(**{"engine": "dds", "policy": {"name": "no-wait", "deadline_s": 0.05}, "faults": CARRY_ON,
+                    **paced(4.0), **changes})
 
 
 class Schedule:
@@ -168,7 +179,7 @@ def test_killed_simulator_ends_agents_and_recorder_within_5_s_failed_naming_it(t
 
 
 def test_killed_simulator_leaves_the_steps_done_from_the_recorder_samples(tmp_path):
-    s = paper(engine="dds", duration_s=100)
+    s = paper(engine="dds", duration_s=100, **paced(8.0))
     sched = Schedule((at_step(150), kill("sim")))
     rec = run_dds(s, monitor=sched, work_dir=tmp_path)
     ref = run_inproc(paper(duration_s=100))
@@ -184,7 +195,7 @@ def test_killed_simulator_leaves_the_steps_done_from_the_recorder_samples(tmp_pa
 
 
 def test_killed_recorder_the_formation_goes_on_and_the_capture_is_incomplete(tmp_path):
-    s = paper(engine="dds", duration_s=100)
+    s = paper(engine="dds", duration_s=100, **paced(8.0))
     ref = run_inproc(paper(duration_s=100))
     # a whole part, not the .tmp of one being written (killed then, the recorder leaves no pose file)
     sched = Schedule((lambda run: run.k >= 100 and any(run.samples.glob("samples_pose.part-*.parquet")),
@@ -215,7 +226,7 @@ def freeze(name, seconds):
 
 
 def test_frozen_agent_no_wait_realtime_rides_through_and_the_run_is_not_clean():
-    s = no_wait(duration_s=30, pacing="realtime", faults={"on_lost_robot": "carry_on", "hold_s": 2.0})
+    s = no_wait(duration_s=30, pacing="realtime", realtime_factor=1.0, faults={"on_lost_robot": "carry_on", "hold_s": 2.0})
     stop, later, cont = freeze("agent1", 10.0)
     sched = Schedule((at_step(20), stop), (later, cont))
     rec = run_dds(s, monitor=sched)
@@ -235,7 +246,7 @@ def test_frozen_agent_no_wait_realtime_rides_through_and_the_run_is_not_clean():
 
 
 def test_frozen_agent_with_wait_stays_within_max_wait_and_changes_nothing():
-    s = paper(engine="dds", duration_s=20, policy={"name": "wait", "max_wait_s": 20.0})
+    s = paper(engine="dds", duration_s=20, policy={"name": "wait", "max_wait_s": 20.0}, **paced(4.0))
     stop, later, cont = freeze("agent1", 10.0)
     sched = Schedule((at_step(20), stop), (later, cont))
     t0 = time.monotonic()

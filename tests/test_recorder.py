@@ -74,7 +74,7 @@ def _recorder_of(parent: int) -> int:
 
 def test_a_killed_recorder_loses_nothing_it_had_and_the_formation_goes_on(tmp_path):
     out = tmp_path / "run"
-    proc = start_dds_run(out, "duration_s=120")
+    proc = start_dds_run(out, "duration_s=120", "pacing=realtime-wait", "realtime_factor=8")  # 15 s: killable
     try:
         domain, run_id = launched_run(proc.pid, 60.0)
         assert wait_progress(domain, run_id, steps=120, timeout_s=60.0) >= 120
