@@ -28,7 +28,7 @@ import csv
 import json
 import time
 from pathlib import Path
-from typing import Any, Optional
+from typing import Any, Callable, NamedTuple, Optional
 
 import yaml
 
@@ -144,26 +144,38 @@ def row(backend: str, label: str, sm: dict[str, Any]) -> dict[str, Any]:
     }
 
 
+class Criterion(NamedTuple):
+    """One cell of the expected shape: row (p̄, kind), its column ``key``, and the test of its value."""
+
+    p: int
+    kind: str
+    key: str
+    text: str
+    test: Callable[[float], bool]
+    #: a run stopped at the runtime limit still holds it (its runtime is a lower bound: "runtime ≥ x")
+    holds_at_limit: bool = False
+
+
 def shape(rows: list[dict], duration: float) -> list[tuple[str, str, bool]]:
     """Issue 9's expected shape, per backend: (backend, criterion, holds)."""
     T = duration
-    criteria = [(3, kind, "received_pct", "received ≥ 97 %", lambda v: v >= 97.0)
+    criteria = [Criterion(3, kind, "received_pct", "received ≥ 97 %", lambda v: v >= 97.0)
                 for kind in ("FC (not waiting)", "FC (waiting)", "RC (not waiting)", "RC (waiting)")]
-    criteria += [(3, kind, "runtime_s", "runtime ≤ 1.05 T", lambda v: v <= 1.05 * T)
+    criteria += [Criterion(3, kind, "runtime_s", "runtime ≤ 1.05 T", lambda v: v <= 1.05 * T)
                  for kind in ("FC (waiting)", "RC (waiting)")]
-    criteria += [(10, "FC (not waiting)", "received_pct", "received ≤ 5 %", lambda v: v <= 5.0),
-                 (10, "FC (waiting)", "runtime_s", "runtime ≥ 1.8 T", lambda v: v >= 1.8 * T),
-                 (10, "RC (not waiting)", "received_pct", "received ≥ 90 %", lambda v: v >= 90.0),
-                 (10, "RC (waiting)", "runtime_s", "runtime ≤ 1.15 T", lambda v: v <= 1.15 * T)]
+    criteria += [Criterion(10, "FC (not waiting)", "received_pct", "received ≤ 5 %", lambda v: v <= 5.0),
+                 Criterion(10, "FC (waiting)", "runtime_s", "runtime ≥ 1.8 T", lambda v: v >= 1.8 * T, True),
+                 Criterion(10, "RC (not waiting)", "received_pct", "received ≥ 90 %", lambda v: v >= 90.0),
+                 Criterion(10, "RC (waiting)", "runtime_s", "runtime ≤ 1.15 T", lambda v: v <= 1.15 * T)]
     out = []
     for backend in dict.fromkeys(r["backend"] for r in rows):
         by = {(r["p"], r["type"]): r for r in rows if r["backend"] == backend}
-        for p, kind, key, text, test in criteria:
-            r = by.get((p, kind))
-            # a run that failed holds no criterion (its runtime and counts stop where it gave up), except that
-            # one stopped at the runtime limit holds a lower bound on its runtime
-            counts = r is not None and (r["complete"] or (r["runtime_limited"] and text.startswith("runtime ≥")))
-            out.append((backend, f"p̄={p} {kind}: {text}", counts and test(r[key])))
+        for c in criteria:
+            r = by.get((c.p, c.kind))
+            # a run that failed holds no criterion (its runtime and counts stop where it gave up), except a
+            # lower bound on the runtime of one stopped at the runtime limit
+            counts = r is not None and (r["complete"] or (r["runtime_limited"] and c.holds_at_limit))
+            out.append((backend, f"p̄={c.p} {c.kind}: {c.text}", counts and c.test(r[c.key])))
     return out
 
 
