@@ -12,10 +12,15 @@ warm-up value, the same threads, no more open files; afterwards no process of th
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
-from tests.test_dds_engine import processes_of
-from tests.test_long_run import long_run
+# the very code of tests/test_long_run.py (its bar, its watch), run for longer: the tests are not installed,
+# so `python benchmarks/bench_long_run.py` (what `make bench` runs) finds them from the checkout's root
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from tests.test_dds_engine import processes_of  # noqa: E402
+from tests.test_long_run import long_run  # noqa: E402
 
 
 def main() -> int:

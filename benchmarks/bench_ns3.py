@@ -15,11 +15,10 @@ from __future__ import annotations
 import argparse
 import time
 
-from cosim.config import validate_scenario
+from cosim.config import read_yaml, scenario_file, validate_scenario
 from cosim.engines.inproc import run_inproc
 from cosim.summary import summarise
 from netem.ns3_backend import load
-from tests.conftest import scenario_doc
 
 BAR_S = 60.0
 
@@ -31,9 +30,9 @@ def profile(backend: str, background: float) -> dict:
 
 
 def run(backend: str, duration: float, background: float) -> tuple[float, float, dict]:
-    doc = scenario_doc("parallel_parking_4", duration_s=duration, policy={"name": "no-wait"},
-                       controller={"horizon": 20, "dt": 0.25, "iterations": 10},
-                       network=profile(backend, background))
+    doc = {**read_yaml(scenario_file("parallel_parking_4"), "scenario file"), "duration_s": duration,
+           "policy": {"name": "no-wait"}, "controller": {"horizon": 20, "dt": 0.25, "iterations": 10},
+           "network": profile(backend, background)}
     s = validate_scenario(doc)
     t0, c0 = time.perf_counter(), time.process_time()
     rec = run_inproc(s)
