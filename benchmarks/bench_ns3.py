@@ -7,7 +7,11 @@ waiting (paper tables 3 and 4), on one 802.11g profile (ad hoc, unicast per read
 machine the wall time is the load's. Bar: ≤ 60 s for the ns-3 run (issue 9). The ns-3 run includes the
 controller's own time, which is what the analytic run takes: their difference is printed as ns-3's part.
 
-    .venv/bin/python benchmarks/bench_ns3.py [--duration 200] [--background 0.0]
+``--paper-profile`` times the paper-table row itself instead: ``dmpc experiment embedded``'s
+"FC (not waiting)" at p̄ = 10 on its ``paper_wifi`` profile (802.11n, multicast via the AP,
+40 % of the airtime to background stations, whose frames ns-3 simulates one by one).
+
+    .venv/bin/python benchmarks/bench_ns3.py [--duration 200] [--background 0.0] [--paper-profile]
 """
 
 from __future__ import annotations
@@ -29,11 +33,19 @@ def profile(backend: str, background: float) -> dict:
                               "background_stations": 2 if background else 0, "background_load": background}}
 
 
-def run(backend: str, duration: float, background: float) -> tuple[float, float, dict]:
-    doc = {**read_yaml(scenario_file("parallel_parking_4"), "scenario file"), "duration_s": duration,
-           "policy": {"name": "no-wait"}, "controller": {"horizon": 20, "dt": 0.25, "iterations": 10},
-           "network": profile(backend, background)}
-    s = validate_scenario(doc)
+def scenario(backend: str, duration: float, background: float, paper: bool) -> dict:
+    if paper:
+        from cosim.experiments import embedded
+
+        base = read_yaml(scenario_file(embedded.SCENARIO), "scenario file")
+        return dict(embedded.jobs(backend, base, duration, []))["10|FC (not waiting)"]
+    return {**read_yaml(scenario_file("parallel_parking_4"), "scenario file"), "duration_s": duration,
+            "policy": {"name": "no-wait"}, "controller": {"horizon": 20, "dt": 0.25, "iterations": 10},
+            "network": profile(backend, background)}
+
+
+def run(backend: str, duration: float, background: float, paper: bool) -> tuple[float, float, dict]:
+    s = validate_scenario(scenario(backend, duration, background, paper))
     t0, c0 = time.perf_counter(), time.process_time()
     rec = run_inproc(s)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
@@ -45,13 +57,14 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--duration", type=float, default=200.0)
     ap.add_argument("--background", type=float, default=0.0, help="background airtime share (2 stations)")
+    ap.add_argument("--paper-profile", action="store_true", help="the paper-table row on its paper_wifi profile")
     args = ap.parse_args()
     t0 = time.perf_counter()
     load()
     compile_s = time.perf_counter() - t0
     times = {}
     for backend in ("analytic", "ns3"):
-        wall, cpu, sm = run(backend, args.duration, args.background)
+        wall, cpu, sm = run(backend, args.duration, args.background, args.paper_profile)
         times[backend] = (wall, cpu)
         print(f"{backend:>8}: wall {wall:7.1f} s  cpu {cpu:7.1f} s  received {sm['received_fraction']:.3f}  "
               f"final cost {sm['final_cost']:.3e}  error {sm['error']}", flush=True)
@@ -59,9 +72,10 @@ def main() -> int:
     frames = sm["network"]["medium"]["frames"]
     print(f"ns-3 channel compile (once per process): {compile_s:.1f} s")
     print(f"ns-3's part (ns-3 run - analytic run): wall {n_wall - a_wall:.1f} s  cpu {n_cpu - a_cpu:.1f} s  "
-          f"({frames} frames, {(n_cpu - a_cpu) / max(frames, 1) * 1e6:.0f} us of cpu per frame); "
+          f"({frames} foreground frames, {(n_cpu - a_cpu) / max(frames, 1) * 1e6:.0f} us of cpu per one); "
           f"ns-3 / analytic: wall {n_wall / a_wall:.2f}  cpu {n_cpu / a_cpu:.2f}")
-    print(f"ns-3 backend, 4 robots, p̄=10, T={args.duration:g} s, FC no-wait: {n_wall:.1f} s wall, {n_cpu:.1f} s cpu "
+    where = "paper_wifi" if args.paper_profile else "802.11g unicast"
+    print(f"ns-3 backend, 4 robots, p̄=10, T={args.duration:g} s, FC no-wait, {where}: {n_wall:.1f} s wall, {n_cpu:.1f} s cpu "
           f"(bar {BAR_S:g} s: {'met' if n_wall <= BAR_S else 'MISSED'}); analytic: {a_wall:.1f} s wall, "
           f"{a_cpu:.1f} s cpu")
     return 0 if n_wall <= BAR_S else 1
