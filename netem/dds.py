@@ -162,13 +162,6 @@ class RunStopped(RunError):
         self.reason, self.source = reason, source
 
 
-#: added to every domain's configuration (:mod:`netem.ddsconfig`, which sets the lease and watermark):
-#: how long deleting a writer waits for unacknowledged samples. :meth:`Node.flush` has already waited for
-#: every reader that is alive; Cyclone's default of 1 s per writer only waits for dead ones (measured: 2 s
-#: to delete an agent whose simulator died)
-_OWN_XML = ('<CycloneDDS><Domain Id="any"><Internal><WriterLingerDuration>50ms</WriterLingerDuration>'
-            '</Internal></Domain></CycloneDDS>')
-
 # One Cyclone domain object per domain id and process: a second Domain(id) in the same
 # process fails, and participants of one process share the domain's configuration.
 _DOMAINS: dict[int, list] = {}
@@ -177,7 +170,7 @@ _DOMAINS: dict[int, list] = {}
 def _acquire_domain(domain_id: int, xml: str) -> Domain:
     entry = _DOMAINS.get(domain_id)
     if entry is None:
-        entry = _DOMAINS[domain_id] = [Domain(domain_id, xml + "," + _OWN_XML), 0, xml]
+        entry = _DOMAINS[domain_id] = [Domain(domain_id, xml), 0, xml]
     elif entry[2] != xml:
         raise DdsError(f"domain {domain_id} is already configured differently in this process")
     entry[1] += 1

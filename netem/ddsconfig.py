@@ -12,7 +12,9 @@ to ``Domain(id, xml)``:
 
 Both set the participant lease and the writers' flow-control watermark
 (:data:`PARTICIPANT_LEASE_S`, :data:`WHC_HIGH`): a killed reader must never make a
-live writer's reliable write time out (``netem.dds_types.WRITE_BLOCKING``).
+live writer's reliable write time out (``netem.dds_types.WRITE_BLOCKING``); and how
+long deleting a writer lingers (:data:`WRITER_LINGER`). This module is the one
+place that writes Cyclone's configuration.
 
 With ``security`` (a :class:`netem.dds_security.DdsSecurity`) the document also
 holds the participant's ``<Security>`` element: its identity is named by the node
@@ -59,6 +61,10 @@ PARTICIPANT_LEASE_S = 30.0
 #: ~200 B, 9 MB in 30 s), so the formation does not even stall; and should it fill, the block ends when
 #: the lease drops the dead reader, before the write bound (netem.dds_types.WRITE_BLOCKING_S)
 WHC_HIGH = "32 MB"
+#: how long deleting a writer waits for unacknowledged samples. ``netem.dds.Node.flush`` has already waited
+#: for every reader that is alive; Cyclone's default of 1 s per writer only waits for dead ones (measured:
+#: 2 s to delete an agent whose simulator died)
+WRITER_LINGER = "50 ms"
 
 
 class DdsConfigError(ConfigError):
@@ -128,6 +134,7 @@ class DdsNetwork:
       </Peers>
     </Discovery>
     <Internal>
+      <WriterLingerDuration>{WRITER_LINGER}</WriterLingerDuration>
       <Watermarks>
         <WhcHighInit>{WHC_HIGH}</WhcHighInit>
         <WhcHigh>{WHC_HIGH}</WhcHigh>

@@ -33,6 +33,7 @@ def test_loopback_configuration_is_loopback_only():
     assert root.find("./Domain/Discovery/ParticipantIndex").text == "auto"
     assert root.find("./Domain/Discovery/LeaseDuration").text == "30 s"
     assert root.find("./Domain/Internal/Watermarks/WhcHigh").text == "32 MB"
+    assert root.find("./Domain/Internal/WriterLingerDuration").text == "50 ms"
 
 
 def test_robot_configuration_lists_the_peers_on_the_named_interface():
