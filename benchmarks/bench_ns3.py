@@ -75,7 +75,8 @@ def main() -> int:
           f"({frames} foreground frames, {(n_cpu - a_cpu) / max(frames, 1) * 1e6:.0f} us of cpu per one); "
           f"ns-3 / analytic: wall {n_wall / a_wall:.2f}  cpu {n_cpu / a_cpu:.2f}")
     where = "paper_wifi" if args.paper_profile else "802.11g unicast"
-    print(f"ns-3 backend, 4 robots, p̄=10, T={args.duration:g} s, FC no-wait, {where}: {n_wall:.1f} s wall, {n_cpu:.1f} s cpu "
+    print(f"ns-3 backend, 4 robots, p̄=10, T={args.duration:g} s, FC no-wait, {where}: {n_wall:.1f} s wall, "
+          f"{n_cpu:.1f} s cpu "
           f"(bar {BAR_S:g} s: {'met' if n_wall <= BAR_S else 'MISSED'}); analytic: {a_wall:.1f} s wall, "
           f"{a_cpu:.1f} s cpu")
     return 0 if n_wall <= BAR_S else 1

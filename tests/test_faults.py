@@ -33,8 +33,6 @@ EXACT = {"model": "exact_unicycle"}
 CARRY_ON = {"on_lost_robot": "carry_on", "hold_s": 3.0}
 
 
-
-
 def paced(factor: float) -> dict:
     """Lock-step waiting at ``factor`` times real time: a fault at step k lands at step k. Unpaced, the
     N = 2 example runs ~500 steps/s, faster than the simulator's 4 progress reports a second, and a
@@ -226,7 +224,8 @@ def freeze(name, seconds):
 
 
 def test_frozen_agent_no_wait_realtime_rides_through_and_the_run_is_not_clean():
-    s = no_wait(duration_s=30, pacing="realtime", realtime_factor=1.0, faults={"on_lost_robot": "carry_on", "hold_s": 2.0})
+    s = no_wait(duration_s=30, pacing="realtime", realtime_factor=1.0,
+                faults={"on_lost_robot": "carry_on", "hold_s": 2.0})
     stop, later, cont = freeze("agent1", 10.0)
     sched = Schedule((at_step(20), stop), (later, cont))
     rec = run_dds(s, monitor=sched)
