@@ -14,7 +14,7 @@ them in a loop around a transport. Per time step::
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping, Optional
+from typing import Mapping, Optional, Sequence
 
 import numpy as np
 
@@ -69,6 +69,11 @@ class Agent:
         return Candidate(sender=self.i, k=self.k, p=p, codec=wire_id, model=fingerprint,
                          code=self.codec.pack(self._own))
 
+    @property
+    def candidate(self) -> Optional[np.ndarray]:
+        """The own candidate u_i^[p+1] of the latest :meth:`propose`, as computed (not decoded)."""
+        return self._own
+
     def admit(self, msgs) -> list[Candidate]:
         """The received candidates that pass this agent's gate (:mod:`agents.gate`); the rest counted."""
         return self.gate.admit(msgs, self.k)
@@ -86,6 +91,24 @@ class Agent:
             self.stats.expected += 1
             candidates[j] = self._take(j, p, inbox.get(j))
         self.opt.update(candidates)
+
+    def receive_all(self, p: int, decoded: Sequence[np.ndarray]) -> None:
+        """Finish iteration p with every peer's candidate of (k, p), admitted and decoded (``decoded[j]``,
+        the own entry unused): the lossless lock-step loop (cosim/engines/lossless.py), where all arrive."""
+        candidates = dict(enumerate(decoded))
+        candidates[self.i] = self._own
+        self.stats.expected += self.n - 1
+        self.stats.received += self.n - 1
+        self.opt.update(candidates)
+
+    def ran_exact_step(self, k: int, count: int) -> None:
+        """Step k and its ``count`` iterations ran in C, every candidate exchanged exactly
+        (cosim/engines/lossless.py): take the step's number and count the messages."""
+        self.k = k
+        self._used.clear()
+        self.stats.sent += count
+        self.stats.expected += count * (self.n - 1)
+        self.stats.received += count * (self.n - 1)
 
     def _take(self, j: int, p: int, msg: Optional[Candidate]) -> Optional[np.ndarray]:
         prev = self._used.get(j)

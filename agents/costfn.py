@@ -156,8 +156,9 @@ class AgentBuffers(ctypes.Structure):
     """``dmpc_agent`` of agents/iteration.c, field for field: one agent's buffers and settings."""
 
     _fields_ = ([(k, ctypes.c_void_p) for k in _BUFFERS]
-                + [(k, ctypes.c_double) for k in ("alpha_bar", "beta", "sigma", "rounding", "last_cost")]
-                + [(k, ctypes.c_longlong) for k in ("n", "h", "i", "max_backtracks", *_COUNTERS)])
+                + [(k, ctypes.c_double) for k in ("alpha_bar", "beta", "sigma", "rounding", "last_cost",
+                                                  "rounding_per_metre", "initial_fraction")]
+                + [(k, ctypes.c_longlong) for k in ("n", "h", "i", "max_backtracks", "started", *_COUNTERS)])
 
 
 @lru_cache(maxsize=None)
@@ -168,7 +169,12 @@ def _load(path: str) -> ctypes.CDLL:
     lib.dmpc_cost_grad.argtypes = [ptr] * 5
     lib.dmpc_convex.argtypes = [ptr] * 6
     lib.dmpc_propose.argtypes = lib.dmpc_update.argtypes = [ctypes.POINTER(AgentBuffers)]
-    for f in (lib.dmpc_cost, lib.dmpc_cost_grad, lib.dmpc_convex, lib.dmpc_propose, lib.dmpc_update):
+    lib.dmpc_start_step.argtypes = [ctypes.POINTER(AgentBuffers), ptr]
+    lib.dmpc_start_step.restype = None
+    lib.dmpc_lossless_step.argtypes = [ctypes.POINTER(ctypes.POINTER(AgentBuffers)), ctypes.c_longlong, ptr,
+                                       ctypes.c_longlong, ptr, ptr]
+    for f in (lib.dmpc_cost, lib.dmpc_cost_grad, lib.dmpc_convex, lib.dmpc_propose, lib.dmpc_update,
+              lib.dmpc_lossless_step):
         f.restype = ctypes.c_int
     lib.dmpc_agent_size.restype = ctypes.c_longlong
     if lib.dmpc_agent_size() != ctypes.sizeof(AgentBuffers):  # a field added on one side only
@@ -246,9 +252,11 @@ class CompiledCost:
             raise CostError("evaluating the convex-like check failed")
         return self._out.copy()
 
-    def iteration(self, i: int, view: np.ndarray, settings: ControllerSettings) -> CompiledIteration:
-        """Agent i's iteration (agents/iteration.c) on ``view``, at this cost's state and bounds."""
-        return CompiledIteration(self, i, view, settings)
+    def iteration(self, i: int, view: np.ndarray, settings: ControllerSettings,
+                  rounding_per_metre: float = 0.0) -> CompiledIteration:
+        """Agent i's iteration (agents/iteration.c) on ``view``, at this cost's state and bounds; J̃'s
+        rounding level is ``rounding_per_metre``·max|z|·sqrt(J̃) (docs/algorithm.md)."""
+        return CompiledIteration(self, i, view, settings, rounding_per_metre)
 
 
 class CompiledIteration:
@@ -259,7 +267,8 @@ class CompiledIteration:
     before :meth:`update`. :meth:`counters` reads the iteration's counters.
     """
 
-    def __init__(self, cost: CompiledCost, i: int, view: np.ndarray, settings: ControllerSettings):
+    def __init__(self, cost: CompiledCost, i: int, view: np.ndarray, settings: ControllerSettings,
+                 rounding_per_metre: float = 0.0):
         n, h = cost.n, cost.horizon
         if view.shape != (n, h, 2) or view.dtype != np.float64 or not view.flags.c_contiguous:
             raise ValueError(f"the view must be a C-contiguous float64 array of shape {(n, h, 2)}")
@@ -271,14 +280,25 @@ class CompiledIteration:
                       w=np.zeros(n), ranked=np.zeros(n), trial_u=np.zeros((n, h, 2)), own=self.own)
         self._arrays = arrays  # kept alive: the C struct holds their addresses
         self.buffers = AgentBuffers(**{k: arrays[k].ctypes.data for k in _BUFFERS}, alpha_bar=settings.alpha_bar,
-                                    beta=settings.beta, sigma=settings.sigma, last_cost=math.nan, n=n, h=h, i=i,
+                                    beta=settings.beta, sigma=settings.sigma, last_cost=math.nan,
+                                    rounding_per_metre=rounding_per_metre,
+                                    initial_fraction=settings.initial_guess_fraction, n=n, h=h, i=i,
                                     max_backtracks=settings.max_backtracks)
         self._ref = ctypes.byref(self.buffers)
         self._propose, self._update = cost._lib.dmpc_propose, cost._lib.dmpc_update
+        self._start_step, self._lossless = cost._lib.dmpc_start_step, cost._lib.dmpc_lossless_step
 
-    def propose(self, rounding: float) -> np.ndarray:
-        """The own candidate u_i^[p+1] (a new array); J̃'s rounding level is ``rounding``·sqrt(J̃)."""
-        self.buffers.rounding = rounding
+    def start_step(self, z: np.ndarray) -> None:
+        """Step t begins at z(t), (N, 3) float64 C-order: bind it and warm-start the view (eq. 21)."""
+        self._start_step(self._ref, z.ctypes.data)
+
+    @property
+    def rounding(self) -> float:
+        """J̃'s rounding level at this step's state is this times sqrt(J̃) (read by every Armijo search)."""
+        return self.buffers.rounding
+
+    def propose(self) -> np.ndarray:
+        """The own candidate u_i^[p+1] (a new array)."""
         if self._propose(self._ref):
             raise CostError("evaluating the descent direction or an Armijo trial failed")
         return self.own.copy()
@@ -296,3 +316,26 @@ class CompiledIteration:
     def counters(self) -> dict[str, int]:
         """The C's counters so far, by name (:data:`_COUNTERS`)."""
         return {k: getattr(self.buffers, k) for k in _COUNTERS}
+
+
+class LosslessIterations:
+    """A time step of a whole formation in one C call (``dmpc_lossless_step``,
+    agents/iteration.c): every candidate arrives exactly, so one convex-like check serves all.
+
+    ``iterations``: the N agents' :class:`CompiledIteration` (robot order, one library);
+    ``gate_lo``/``gate_hi``: the (H, 2) bounds a receiver's gate admits (agents/gate.py).
+    """
+
+    def __init__(self, iterations: list[CompiledIteration], gate_lo: np.ndarray, gate_hi: np.ndarray):
+        self._refs = (ctypes.POINTER(AgentBuffers) * len(iterations))(*[ctypes.pointer(it.buffers)
+                                                                         for it in iterations])
+        self._keep = iterations  # the structs the pointers point to
+        self._lo, self._hi = (np.ascontiguousarray(b, dtype=float) for b in (gate_lo, gate_hi))
+        self._args = (self._refs, len(iterations), self._lo.ctypes.data, self._hi.ctypes.data)
+        self._call = iterations[0]._lossless
+
+    def step(self, z: np.ndarray, count: int) -> int:
+        """Every agent starts the step at z (N, 3) float64 C-order, then ``count`` iterations; 0, or the
+        C's code: 1-2 a proposal failed, 3 a candidate the gate refuses, 11 the check failed."""
+        refs, n, lo, hi = self._args
+        return self._call(refs, n, z.ctypes.data, count, lo, hi)

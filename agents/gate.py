@@ -64,6 +64,11 @@ class Gate:
         self.rejected: Counter = Counter()
         self.duplicates = 0
 
+    @property
+    def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper), (H, 2): a decoded candidate outside them is refused (out_of_bounds)."""
+        return self._lo, self._hi
+
     def share_decoding(self, table: dict) -> None:
         """Share admitted candidates with the other gates of ``table`` (one run's, in one process).
 
@@ -118,14 +123,22 @@ class Gate:
         self.decoded[key] = (m.code, u)
         return None
 
-    def _decode(self, m: Candidate) -> np.ndarray | str:
-        """The decoded candidate of a message not admitted before, or why it is refused."""
+    def check_code(self, m: Candidate) -> np.ndarray | str:
+        """The decoded candidate of ``m`` if its code passes the checks of :meth:`admit` (codec, length,
+        finite, bounds), else why it is refused; nothing is recorded."""
         try:
             u = self.codec.unpack(m.codec, m.model, m.code)
         except CodecError as err:
             return _codec_reason(err)
         if _any(u < self._lo, None) or _any(u > self._hi, None):
             return "out_of_bounds"
+        return u
+
+    def _decode(self, m: Candidate) -> np.ndarray | str:
+        """The decoded candidate of a message not admitted before, or why it is refused."""
+        u = self.check_code(m)
+        if type(u) is str:
+            return u
         shared = self._admitted
         if shared is not None:
             u.flags.writeable = False

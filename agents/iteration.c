@@ -55,13 +55,41 @@ typedef struct {
   double alpha_bar, beta, sigma;    /* Armijo: first step, backtracking factor, sufficient decrease */
   double rounding;                  /* J~'s rounding level is rounding * sqrt(J~) at this state */
   double last_cost;                 /* out: J~ of the view after the latest call */
+  double rounding_per_metre;        /* rounding = rounding_per_metre * max |z(t)| (docs/algorithm.md) */
+  double initial_fraction;          /* the first step's warm start: this fraction of the upper bounds */
   long long n, h, i, max_backtracks;
+  long long started;                /* a step has begun (the next one shifts the view, eq. 21) */
   /* counters: iterations, armijo_failures, unresolved, eliminations, backtracks */
   long long iterations, armijo_failures, unresolved, eliminations, backtracks;
 } dmpc_agent;
 
 /* sizeof(dmpc_agent): agents/costfn.py checks its mirror against it when it loads the library. */
 CASADI_SYMBOL_EXPORT long long dmpc_agent_size(void) { return (long long)sizeof(dmpc_agent); }
+
+/* Step t begins at the measured state z(t) (N x 3, row-major): bind it, the rounding level of J~ at
+ * it, and warm-start the view (eq. 21): shifted by one step with a zero input last, or on the first
+ * step that fraction of the upper bounds (u^[0](.|0) != 0 helps convergence, paper section 3.2). */
+CASADI_SYMBOL_EXPORT void dmpc_start_step(dmpc_agent* s, const double* z) {
+  const long long n = s->n, m = 2 * s->h;
+  double* z0 = (double*)s->z0;
+  double top = 0.0; /* max |z| of a finite state, as numpy's np.abs(z).max() */
+  for (long long j = 0; j < 3 * n; j++) {
+    z0[j] = z[j];
+    if (fabs(z[j]) > top) top = fabs(z[j]);
+  }
+  s->rounding = s->rounding_per_metre * top;
+  double* u = s->u;
+  if (!s->started) {
+    for (long long k = 0; k < n * m; k++) u[k] = s->initial_fraction * s->hi[k % 2];
+    s->started = 1;
+    return;
+  }
+  for (long long j = 0; j < n; j++) {
+    double* row = u + j * m;
+    for (long long k = 0; k + 2 < m; k++) row[k] = row[k + 2];
+    row[m - 2] = row[m - 1] = 0.0;
+  }
+}
 
 /* Largest α = ᾱβ^q with J~(u) − J~(u_i + αν_i) ≥ −σα∇J~ᵀν (eq. 14), else 0. The search ends
  * early once the required decrease is below J~'s rounding level: no α from there on can show
@@ -94,11 +122,15 @@ static double dmpc_armijo(dmpc_agent* s, double j0, double slope) {
   return 0.0;
 }
 
-/* Own candidate u_i^[p+1] = u_i^[p] + w_i α_i ν_i with w_i = 1/N (eq. 13-16) into s->own. */
-CASADI_SYMBOL_EXPORT int dmpc_propose(dmpc_agent* s) {
+/* J~, ν = P(u − ∇J~) − u and the slopes ∇_jJ~ᵀν_j (eq. 13) into s->J, s->nu, s->slope. */
+static int dmpc_direction(dmpc_agent* s) {
   const casadi_real* arg[DMPC_ARG] = {s->z0, s->u, s->p, s->lo, s->hi};
   casadi_real* res[DMPC_RES] = {s->J, s->nu, s->slope};
-  if (direction(arg, res, dmpc_iw, dmpc_w, 0)) return 1; /* ν = P(u − ∇J~) − u (eq. 13) */
+  return direction(arg, res, dmpc_iw, dmpc_w, 0);
+}
+
+/* With the direction in s: the Armijo step and the own candidate (eq. 14-16); 2 if a trial failed. */
+static int dmpc_candidate(dmpc_agent* s) {
   const double j0 = s->J[0];
   s->last_cost = j0;
   const double alpha = dmpc_armijo(s, j0, s->slope[s->i]);
@@ -108,6 +140,12 @@ CASADI_SYMBOL_EXPORT int dmpc_propose(dmpc_agent* s) {
   const double step = alpha / (double)s->n;
   for (long long k = 0; k < m; k++) s->own[k] = s->u[base + k] + step * s->nu[base + k];
   return 0;
+}
+
+/* Own candidate u_i^[p+1] = u_i^[p] + w_i α_i ν_i with w_i = 1/N (eq. 13-16) into s->own. */
+CASADI_SYMBOL_EXPORT int dmpc_propose(dmpc_agent* s) {
+  if (dmpc_direction(s)) return 1;
+  return dmpc_candidate(s);
 }
 
 /* numpy's argmax: the first largest entry, or the first NaN. */
@@ -176,5 +214,49 @@ CASADI_SYMBOL_EXPORT int dmpc_update(dmpc_agent* s) {
     for (long long k = 0; k < n * m; k++) s->u[k] = s->blend[k];
   }
   s->last_cost = j_new;
+  return 0;
+}
+
+/* -- the lossless lock-step loop --------------------------------------------------------- */
+
+/* One time step of the N agents a[0..n-1] of one formation at the state z (dmpc_start_step), then
+ * their p̄ iterations, exchanging their candidates exactly:
+ * an ideal network and a codec whose round trip is the identity (cosim/engines/lossless.py). Every
+ * agent proposes (eq. 13-16); each own candidate must pass the receivers' gate, [glo, ghi] per
+ * entry (agents/gate.py: the box widened by its slack), else 3 is returned. All N agents hold the
+ * same view at the same state, so their descent directions (eq. 13) are one computation on the same
+ * numbers, and so are their convex-like checks (eq. 17-20) on the same candidates: a[0] does each,
+ * the others take its result; each agent runs its own Armijo search (eq. 14) on its own block.
+ * Returns 0, 1 or 2 as the direction or a trial fails, 3 as above, 11 if the check fails. */
+CASADI_SYMBOL_EXPORT int dmpc_lossless_step(dmpc_agent* const* a, long long n, const double* z,
+                                            long long iterations, const double* glo, const double* ghi) {
+  dmpc_agent* d = a[0];
+  const long long m = 2 * d->h, size = n * m;
+  for (long long i = 0; i < n; i++) dmpc_start_step(a[i], z);
+  for (long long p = 0; p < iterations; p++) {
+    if (dmpc_direction(d)) return 1;
+    for (long long i = 1; i < n; i++) {
+      a[i]->J[0] = d->J[0];
+      for (long long k = 0; k < size; k++) a[i]->nu[k] = d->nu[k];
+      for (long long j = 0; j < n; j++) a[i]->slope[j] = d->slope[j];
+    }
+    for (long long i = 0; i < n; i++) {
+      const int rc = dmpc_candidate(a[i]);
+      if (rc) return rc;
+      const double* own = a[i]->own;
+      for (long long k = 0; k < m; k++) {
+        if (!(own[k] >= glo[k] && own[k] <= ghi[k])) return 3; /* NaN fails both */
+        d->cand[i * m + k] = own[k];
+      }
+      d->heard[i] = 1.0;
+    }
+    const long long before = d->eliminations;
+    if (dmpc_update(d)) return 11;
+    for (long long i = 1; i < n; i++) {
+      for (long long k = 0; k < size; k++) a[i]->u[k] = d->u[k];
+      a[i]->last_cost = d->last_cost;
+      a[i]->eliminations += d->eliminations - before;
+    }
+  }
   return 0;
 }

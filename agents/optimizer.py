@@ -19,7 +19,7 @@ from typing import Mapping, Optional
 
 import numpy as np
 
-from agents.costfn import CompiledCost
+from agents.costfn import CompiledCost, CompiledIteration
 from agents.settings import ControllerSettings
 
 #: unit roundoff of float64 (IEEE 754 binary64: 2^-52)
@@ -57,14 +57,12 @@ class DistributedOptimizer:
         self.lower = np.array([s.bounds.v[0], s.bounds.omega[0]])
         self.upper = np.array([s.bounds.v[1], s.bounds.omega[1]])
         self.view = np.zeros((self.n, self.horizon, 2))  # u^[p] of every robot, as seen here
-        self._started = False
         self.cost.set_bounds(self.lower, self.upper)
-        self._iteration = self.cost.iteration(self.i, self.view, s)
-        self._cand, self._heard = self._iteration.cand, self._iteration.heard  # filled in place by update()
         p = self.cost.parameters
-        self._rounding_per_metre = EPS * math.sqrt(p.scale * p.q[1])  # see _rounding_level
+        # see _rounding_level; the C works the level out from it per step (dmpc_start_step)
+        self._iteration = self.cost.iteration(self.i, self.view, s, EPS * math.sqrt(p.scale * p.q[1]))
+        self._cand, self._heard = self._iteration.cand, self._iteration.heard  # filled in place by update()
         self._scale = self.cost.scale
-        self._rounding = 0.0
 
     @property
     def stats(self) -> IterationStats:
@@ -76,18 +74,17 @@ class DistributedOptimizer:
         """Scaled J̃ of the view after the latest propose or update (NaN before the first)."""
         return self._iteration.last_cost
 
+    @property
+    def iteration(self) -> CompiledIteration:
+        """The compiled iteration on this optimizer's view."""
+        return self._iteration
+
     # -- time step -------------------------------------------------------------------------
     def start_step(self, z: np.ndarray) -> None:
-        """Bind the measured state z(t) and warm-start the view (eq. 21)."""
-        self.cost.set_state(z)
-        self._rounding = self._rounding_per_metre * float(np.maximum.reduce(np.abs(z), None))  # max |z|
-        if not self._started:
-            # u^[0](·|0) ≠ 0 helps convergence (paper section 3.2).
-            self.view[:] = self.settings.initial_guess_fraction * self.upper
-            self._started = True
-        else:
-            self.view[:, :-1] = self.view[:, 1:]
-            self.view[:, -1] = 0.0
+        """Bind the measured state z(t) and warm-start the view (eq. 21; agents/iteration.c,
+        ``dmpc_start_step``): shifted by one step, or on the first step ``initial_guess_fraction``
+        of the upper bounds (u^[0](·|0) ≠ 0 helps convergence, paper section 3.2)."""
+        self._iteration.start_step(np.ascontiguousarray(z, dtype=float))
 
     def applied_input(self) -> np.ndarray:
         """u_i(t|t): the first input of the agent's own candidate."""
@@ -106,7 +103,7 @@ class DistributedOptimizer:
         J̃'s rounding level (:meth:`_rounding_level`): no α from there on can show a
         decrease that is not noise.
         """
-        return self._iteration.propose(self._rounding)
+        return self._iteration.propose()
 
     def _rounding_level(self, j0: float) -> float:
         """The least rounding error of J̃ = j0 at the bound state (docs/algorithm.md).
@@ -115,7 +112,7 @@ class DistributedOptimizer:
         coordinates of size X carries δe ≥ eps·X/2 and so δ(d2·s·e²) = 2·sqrt(d2·s·l)·δe;
         with that one term holding all of J̃ this is eps·X·sqrt(d2·s·J̃).
         """
-        return self._rounding * math.sqrt(j0)
+        return self._iteration.rounding * math.sqrt(j0)
 
     def update(self, candidates: Mapping[int, Optional[np.ndarray]]) -> None:
         """Take everyone's (decoded) candidate and run the convex-like check (eq. 17-20).

@@ -213,7 +213,7 @@ class Simulator:
             self._lost.discard(i)
             self.result.faults.append({"event": "rejoined", "robot": i, "k": k, "t_s": k * self.dt})
 
-    def _refuse(self, m: Input, k: int) -> Optional[str]:
+    def refuse(self, m: Input, k: int) -> Optional[str]:
         """Why an input cannot be one of the run's controllers' (None: it can)."""
         if type(m) is not Input:
             return "malformed"
@@ -253,7 +253,7 @@ class Simulator:
                     return got
                 next_resend, wait = float("inf"), max(0.0, deadline - t)  # hold the tick
             for m in (yield Receive("input", wait)):
-                reason = self._refuse(m, k)
+                reason = self.refuse(m, k)
                 if reason is not None:
                     res.rejected_inputs[reason] = res.rejected_inputs.get(reason, 0) + 1
                     continue

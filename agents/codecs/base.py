@@ -64,6 +64,11 @@ class Codec(ABC):
         """Reconstruction (H, 2) of a code (code_length,)."""
 
     @property
+    def exact(self) -> bool:
+        """Whether every candidate decodes to itself bit for bit (full communication)."""
+        return False
+
+    @property
     def wire_name(self) -> str:
         """The codec's entry of :data:`CODEC_IDS`: family and wire dtype."""
         return f"{self.family}/{self.wire_dtype.name}"

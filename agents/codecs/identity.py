@@ -22,6 +22,10 @@ class IdentityCodec(Codec):
     def id(self) -> str:
         return self._id
 
+    @property
+    def exact(self) -> bool:
+        return self.wire_dtype == np.float64  # the bytes of the float64 values themselves
+
     def pack(self, u: np.ndarray) -> bytes:
         """The wire bytes of u itself: one cast (a no-op for float64) instead of encode's and the wire's."""
         return np.asarray(u, dtype=self.wire_dtype).tobytes()

@@ -18,8 +18,10 @@ from typing import Callable, Optional
 
 from agents.report import agent_report
 from cosim.config import Scenario
+from cosim.engines import lossless
 from cosim.plants import make_plant
 from cosim.record import RunRecord
+from cosim.sim_process import SimResult
 from cosim.wiring import initial_poses, make_agent_loop, make_simulator
 from dmpc.errors import RunError
 from netem.bus import VirtualBus, make_network
@@ -34,8 +36,21 @@ def run_inproc(s: Scenario, progress: Optional[Progress] = None, tap: Optional[T
     """Run scenario ``s``; a failure or Ctrl-C ends it early with ``record.error`` set.
 
     ``progress(k)`` is called after each step; ``tap(msg)`` sees every candidate
-    message as it is sent (the training-data recorder).
+    message as it is sent (the training-data recorder). A lock-step run on an ideal
+    network without a tap takes the lossless lock-step loop (:mod:`cosim.engines.lossless`,
+    the same run bit for bit); should it leave the lossless case, it is run again
+    event-driven from the start (``progress`` then counts from step 1 again).
     """
+    if tap is None and lossless.applies(s):
+        plant = make_plant(s.plant, initial_poses(s), s.controller.dt)
+        loop = lossless.LosslessLoop(s, plant)
+        rec = _run(lambda: loop.run(progress), plant, None, s)
+        if rec is not None:
+            return _record(rec, loop.sim.result, loop.agents, loop.policies, loop.loop_stats, None)
+    return _run_event_driven(s, progress, tap)
+
+
+def _run_event_driven(s: Scenario, progress: Optional[Progress], tap: Optional[Tap]) -> RunRecord:
     roster = Roster(s.n, recorders=0)
     network = None if s.network.is_ideal else make_network(s.network, s.seed, roster, s.controller.dt)
     bus = VirtualBus(roster, network)
@@ -51,10 +66,20 @@ def run_inproc(s: Scenario, progress: Optional[Progress] = None, tap: Optional[T
     for i, lp in enumerate(loops):
         bus.spawn(f"agent{i}", lp.run())
     bus.spawn("sim", sim.run())
+    rec = _run(lambda: bus.run("sim"), plant, network, s)
+    return _record(rec, sim.result, [lp.agent for lp in loops], [lp.policy for lp in loops],
+                   [lp.stats for lp in loops], network)
+
+
+def _run(body: Callable[[], None], plant, network, s: Scenario) -> Optional[RunRecord]:
+    """A fresh record after ``body()`` ran (its error or interruption in it); None if the lossless
+    loop left the lossless case. The plant and the network are closed either way."""
     rec = RunRecord.empty(s)
     t0 = time.perf_counter()
     try:
-        bus.run("sim")
+        body()
+    except lossless.NotLossless:
+        return None
     except RunError as err:  # a plant failure, a communication or pose timeout, a deadlock
         rec.error = f"{type(err).__name__}: {err}"
     except KeyboardInterrupt:
@@ -64,11 +89,14 @@ def run_inproc(s: Scenario, progress: Optional[Progress] = None, tap: Optional[T
         if network is not None and hasattr(network, "close"):  # ns-3's simulator is one per process
             network.close()
         rec.wall_time_s = time.perf_counter() - t0
-    res = sim.result
+    return rec
+
+
+def _record(rec: RunRecord, res: SimResult, agents: list, policies: list, loop_stats: list, network) -> RunRecord:
     rec.poses, rec.inputs, rec.costs, rec.steps_done = res.poses, res.inputs, res.costs, res.steps_done
     rec.emulated_runtime_s = res.end_time
     rec.rejected_inputs = dict(res.rejected_inputs)
-    rec.agents = [agent_report(lp.agent, lp.policy, lp.stats) for lp in loops]
-    rec.payload_bytes_per_message = loops[0].agent.codec.payload_bytes
+    rec.agents = [agent_report(a, pol, st) for a, pol, st in zip(agents, policies, loop_stats)]
+    rec.payload_bytes_per_message = agents[0].codec.payload_bytes
     rec.network = network.stats() if network is not None else None
     return rec

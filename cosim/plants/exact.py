@@ -16,7 +16,11 @@ def unicycle_zoh(z: np.ndarray, u: np.ndarray, dt: float) -> np.ndarray:
     half = 0.5 * w * dt
     chord = v * dt * np.sinc(half / np.pi)  # np.sinc(x) = sin(πx)/(πx)
     mid = z[:, 2] + half
-    return np.column_stack([z[:, 0] + chord * np.cos(mid), z[:, 1] + chord * np.sin(mid), z[:, 2] + w * dt])
+    out = np.empty_like(z)  # filled column by column: np.column_stack's checks were a tenth of a fast closed loop
+    out[:, 0] = z[:, 0] + chord * np.cos(mid)
+    out[:, 1] = z[:, 1] + chord * np.sin(mid)
+    out[:, 2] = z[:, 2] + w * dt
+    return out
 
 
 class ExactUnicyclePlant:
