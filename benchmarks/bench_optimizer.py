@@ -11,10 +11,13 @@ the ratio of old to new is printed beside it.
 Standards (issue 10): ≤ 25 µs per agent-iteration at N = 2; closed loop ≥ 1500x real
 time for the N = 2 paper example inproc, ≥ 250x for N = 6.
 
-The closed loop is also measured on the tree as it was before the faster loop
-around the optimizer (gate, policies, codec, bus: :data:`BASELINE`) and before the
-second round of it (fewer copies, shared decoding: :data:`BEFORE`) and before the iteration
-moved into C (:data:`PYTHON_ITERATION`), each extracted
+The closed loop ("new") is what ``run_inproc`` runs: on these ideal lock-step scenarios the
+lossless lock-step loop (cosim/engines/lossless.py). Beside it, in the same process: this
+tree's event-driven engine ("event-driven", every run's path before that loop) and that
+engine over the legacy iteration ("old"). It is also measured on the tree as it was before
+the faster loop around the optimizer (gate, policies, codec, bus: :data:`BASELINE`), before
+the second round of it (fewer copies, shared decoding: :data:`BEFORE`), before the iteration
+moved into C (:data:`PYTHON_ITERATION`) and before the lossless loop (:data:`EVENT_DRIVEN`), each extracted
 with ``git archive`` into a temporary directory and run by this script in a child
 process (``--worker``), by turns with this tree's repeats, so that a loaded machine's
 swings hit every tree alike; this tree is run in such a child process too, since a fresh
@@ -46,6 +49,7 @@ from agents.formation import FormationTask
 from agents.optimizer import DistributedOptimizer, IterationStats
 from agents.settings import ControllerSettings, Weights
 from cosim.config import load_scenario, validate_scenario
+from cosim.engines import inproc
 from cosim.engines.inproc import run_inproc
 from cosim.tasks import circle_offsets, random_task
 
@@ -57,6 +61,8 @@ BASELINE = "4b82dfb"
 BEFORE = "e1bfe64"
 #: main before the iteration moved into C (agents/iteration.c), with the Python iteration
 PYTHON_ITERATION = "1aed3b1"
+#: main before the lossless lock-step loop (cosim/engines/lossless.py): every run event-driven
+EVENT_DRIVEN = "efabde8"
 
 
 class LegacyCost(CompiledCost):
@@ -176,6 +182,10 @@ class CasadiFunctionCost(LegacyCost):
 
 
 PATHS = {"new": (DistributedOptimizer, CompiledCost), "old": (LegacyOptimizer, LegacyCost)}
+#: closed-loop code paths: name -> (optimizer and cost classes, engine path). "new": what ``run_inproc``
+#: takes, the lossless lock-step loop (cosim/engines/lossless.py); "event-driven": this tree's event-driven
+#: engine, today's code path before that loop; "old": the event-driven engine over the legacy iteration
+LOOPS = {"new": ("new", "lossless"), "event-driven": ("new", "event"), "old": ("old", "event")}
 
 
 def per_iteration(opt_cls, cost_cls, n: int, count: int, repeats: int) -> float:
@@ -234,21 +244,29 @@ def code_path(name: str):
         cosim.wiring.DistributedOptimizer, cosim.wiring.CompiledCost = saved
 
 
-def closed_loop(s, repeats: int, paths=tuple(PATHS), warm: bool = True) -> dict[str, tuple[float, float, float]]:
-    """Per code path: best real-time factor (wall clock, CPU time) of interleaved repeats, final cost.
+def run_path(s, path: str):
+    """The run of ``s`` on one engine path of :data:`LOOPS` (a tree before the lossless loop: its run_inproc)."""
+    if path == "event" and hasattr(inproc, "_run_event_driven"):
+        return inproc._run_event_driven(s, None, None)
+    return run_inproc(s)
+
+
+def closed_loop(s, repeats: int, paths=tuple(LOOPS), warm: bool = True) -> dict[str, tuple[float, float, float]]:
+    """Per closed-loop path (:data:`LOOPS`): best real-time factor (wall clock, CPU time) of interleaved
+    repeats, final cost.
 
     The CPU-time factor (T over this process's CPU time) leaves out the time other
     processes of a loaded machine take from this one.
     """
     wall, cpu, final = {k: 0.0 for k in paths}, {k: 0.0 for k in paths}, {}
     for name in paths if warm else ():
-        with code_path(name):
-            run_inproc(s)  # warm: compile/load the cost
+        with code_path(LOOPS[name][0]):
+            run_path(s, LOOPS[name][1])  # warm: compile/load the cost
     for _ in range(repeats):
         for name in paths:
-            with code_path(name):
+            with code_path(LOOPS[name][0]):
                 t = time.process_time()
-                rec = run_inproc(s)
+                rec = run_path(s, LOOPS[name][1])
                 cpu[name] = max(cpu[name], s.duration_s / (time.process_time() - t))
             summary = rec.summary()
             wall[name] = max(wall[name], summary["real_time_factor"])
@@ -317,7 +335,7 @@ def main() -> None:
         bar = f"  standard ≤ 25 µs: {verdict(fast <= 25e-6)}" if n == 2 else ""
         print(f"{n:>3} {fast * 1e6:>8.1f}µs {old * 1e6:>8.1f}µs {old / fast:>7.2f}x {slow * 1e6:>14.0f}µs "
               f"{floor * 1e6:>12.1f}µs{bar}")
-    cases, revs = scenarios(), (BASELINE, BEFORE, PYTHON_ITERATION)
+    cases, revs = scenarios(), (BASELINE, BEFORE, PYTHON_ITERATION, EVENT_DRIVEN)
     print(f"closed loop, inproc, exact plant (best of {args.repeats}; the code paths interleaved, and by turns "
           f"with the trees of {' and '.join(revs)} in child processes)")
     figs: dict[tuple[str, str], tuple] = {}  # (code path or commit, scenario) -> wall, CPU, final cost, digest
@@ -333,8 +351,9 @@ def main() -> None:
                 for name, fig in closed_loop(s, 1, warm=r == 0).items():
                     figs[name, label] = faster(figs.get((name, label)), fig)
     for label, _, bar in cases:
-        new, old = figs["new", label], figs["old", label]
-        others = [("old", old)] + [(rev, figs[rev, label]) for rev in revs]
+        new = figs["new", label]
+        others = [(name, figs[name, label]) for name in ("event-driven", "old")] + [(rev, figs[rev, label])
+                                                                                   for rev in revs]
         print(f"  {label}: new {new[0]:7.1f}x real time, " + ", ".join(
             f"{name} {f[0]:7.1f}x ({new[0] / f[0]:.2f}x)" for name, f in others)
             + f"; on CPU time new {new[1]:7.1f}x, " + ", ".join(
