@@ -14,7 +14,7 @@ them in a loop around a transport. Per time step::
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping, Optional, Sequence
+from typing import Mapping, Optional
 
 import numpy as np
 
@@ -63,7 +63,11 @@ class Agent:
 
     def propose(self, p: int) -> Candidate:
         """Iteration p: compute, encode and return the own candidate message."""
-        self._own = self.opt.propose()
+        return self.proposed(p, self.opt.propose())
+
+    def proposed(self, p: int, own: np.ndarray) -> Candidate:
+        """The own candidate message of iteration p, whose candidate ``own`` (kept) was computed."""
+        self._own = own
         self.stats.sent += 1
         wire_id, fingerprint = self._wire
         return Candidate(sender=self.i, k=self.k, p=p, codec=wire_id, model=fingerprint,
@@ -92,14 +96,11 @@ class Agent:
             candidates[j] = self._take(j, p, inbox.get(j))
         self.opt.update(candidates)
 
-    def receive_all(self, p: int, decoded: Sequence[np.ndarray]) -> None:
-        """Finish iteration p with every peer's candidate of (k, p), admitted and decoded (``decoded[j]``,
-        the own entry unused): the lossless lock-step loop (cosim/engines/lossless.py), where all arrive."""
-        candidates = dict(enumerate(decoded))
-        candidates[self.i] = self._own
+    def received_all(self, p: int) -> None:
+        """Iteration p ended with every peer's candidate of (k, p), admitted (the lossless lock-step
+        loop, cosim/engines/lossless.py, ran the check in C): count them."""
         self.stats.expected += self.n - 1
         self.stats.received += self.n - 1
-        self.opt.update(candidates)
 
     def ran_exact_step(self, k: int, count: int) -> None:
         """Step k and its ``count`` iterations ran in C, every candidate exchanged exactly

@@ -173,8 +173,10 @@ def _load(path: str) -> ctypes.CDLL:
     lib.dmpc_start_step.restype = None
     lib.dmpc_lossless_step.argtypes = [ctypes.POINTER(ctypes.POINTER(AgentBuffers)), ctypes.c_longlong, ptr,
                                        ctypes.c_longlong, ptr, ptr]
+    lib.dmpc_propose_all.argtypes = [ctypes.POINTER(ctypes.POINTER(AgentBuffers)), ctypes.c_longlong]
+    lib.dmpc_check_all.argtypes = [ctypes.POINTER(ctypes.POINTER(AgentBuffers)), ctypes.c_longlong, ptr]
     for f in (lib.dmpc_cost, lib.dmpc_cost_grad, lib.dmpc_convex, lib.dmpc_propose, lib.dmpc_update,
-              lib.dmpc_lossless_step):
+              lib.dmpc_lossless_step, lib.dmpc_propose_all, lib.dmpc_check_all):
         f.restype = ctypes.c_int
     lib.dmpc_agent_size.restype = ctypes.c_longlong
     if lib.dmpc_agent_size() != ctypes.sizeof(AgentBuffers):  # a field added on one side only
@@ -285,8 +287,9 @@ class CompiledIteration:
                                     initial_fraction=settings.initial_guess_fraction, n=n, h=h, i=i,
                                     max_backtracks=settings.max_backtracks)
         self._ref = ctypes.byref(self.buffers)
-        self._propose, self._update = cost._lib.dmpc_propose, cost._lib.dmpc_update
-        self._start_step, self._lossless = cost._lib.dmpc_start_step, cost._lib.dmpc_lossless_step
+        self._lib = cost._lib
+        self._propose, self._update, self._start_step = self._lib.dmpc_propose, self._lib.dmpc_update, \
+            self._lib.dmpc_start_step
 
     def start_step(self, z: np.ndarray) -> None:
         """Step t begins at z(t), (N, 3) float64 C-order: bind it and warm-start the view (eq. 21)."""
@@ -319,23 +322,35 @@ class CompiledIteration:
 
 
 class LosslessIterations:
-    """A time step of a whole formation in one C call (``dmpc_lossless_step``,
-    agents/iteration.c): every candidate arrives exactly, so one convex-like check serves all.
+    """The iterations of a whole formation on a lossless network, in C (agents/iteration.c).
 
-    ``iterations``: the N agents' :class:`CompiledIteration` (robot order, one library);
-    ``gate_lo``/``gate_hi``: the (H, 2) bounds a receiver's gate admits (agents/gate.py).
+    With an exact codec one call runs a time step (:meth:`step`, ``dmpc_lossless_step``): every
+    candidate arrives exactly, so one descent direction and one convex-like check serve all.
+    Otherwise an iteration is two calls around the codec: :meth:`propose_all`, then
+    :meth:`check_all` on the candidates as decoded. ``iterations``: the N agents'
+    :class:`CompiledIteration` (robot order, one library); ``gate_lo``/``gate_hi``: the (H, 2)
+    bounds a receiver's gate admits (agents/gate.py).
     """
 
     def __init__(self, iterations: list[CompiledIteration], gate_lo: np.ndarray, gate_hi: np.ndarray):
         self._refs = (ctypes.POINTER(AgentBuffers) * len(iterations))(*[ctypes.pointer(it.buffers)
                                                                          for it in iterations])
         self._keep = iterations  # the structs the pointers point to
+        self.owns = [it.own for it in iterations]  # each agent's candidate after propose_all
         self._lo, self._hi = (np.ascontiguousarray(b, dtype=float) for b in (gate_lo, gate_hi))
-        self._args = (self._refs, len(iterations), self._lo.ctypes.data, self._hi.ctypes.data)
-        self._call = iterations[0]._lossless
+        self.n = len(iterations)
+        lib = iterations[0]._lib
+        self._step, self._propose_all, self._check_all = lib.dmpc_lossless_step, lib.dmpc_propose_all, lib.dmpc_check_all
 
     def step(self, z: np.ndarray, count: int) -> int:
         """Every agent starts the step at z (N, 3) float64 C-order, then ``count`` iterations; 0, or the
         C's code: 1-2 a proposal failed, 3 a candidate the gate refuses, 11 the check failed."""
-        refs, n, lo, hi = self._args
-        return self._call(refs, n, z.ctypes.data, count, lo, hi)
+        return self._step(self._refs, self.n, z.ctypes.data, count, self._lo.ctypes.data, self._hi.ctypes.data)
+
+    def propose_all(self) -> int:
+        """Every agent's proposal into :attr:`owns`; 0, or 1-2 as :meth:`step`."""
+        return self._propose_all(self._refs, self.n)
+
+    def check_all(self, decoded: np.ndarray) -> int:
+        """Every agent's check on ``decoded`` (N, H, 2) float64 C-order; 0, or 11 as :meth:`step`."""
+        return self._check_all(self._refs, self.n, decoded.ctypes.data)

@@ -260,3 +260,29 @@ CASADI_SYMBOL_EXPORT int dmpc_lossless_step(dmpc_agent* const* a, long long n, c
   }
   return 0;
 }
+
+/* The same loop with a codec that is not exact: every agent holds a view of its own, so each runs
+ * its own check. dmpc_propose_all: every agent's proposal of one iteration (codes as dmpc_propose).
+ * dmpc_check_all: every agent's convex-like check on dec (N x H x 2: robot j's candidate as its peers
+ * decoded it), each agent taking its own candidate as computed; 11 if a check fails. */
+CASADI_SYMBOL_EXPORT int dmpc_propose_all(dmpc_agent* const* a, long long n) {
+  for (long long i = 0; i < n; i++) {
+    const int rc = dmpc_propose(a[i]);
+    if (rc) return rc;
+  }
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int dmpc_check_all(dmpc_agent* const* a, long long n, const double* dec) {
+  const long long m = 2 * a[0]->h;
+  for (long long i = 0; i < n; i++) {
+    dmpc_agent* s = a[i];
+    for (long long j = 0; j < n; j++) {
+      const double* src = j == i ? s->own : dec + j * m;
+      for (long long k = 0; k < m; k++) s->cand[j * m + k] = src[k];
+      s->heard[j] = 1.0;
+    }
+    if (dmpc_update(s)) return 11;
+  }
+  return 0;
+}

@@ -10,9 +10,9 @@ and plant::
 
     z(k) from the plant; every agent: start_step(k, z)
     for p in 0..p̄-1:
-        every agent proposes; each candidate is packed and decoded once (its N - 1 peers
-        receive the same bytes), through the gate's checks
-        every agent runs its convex-like check on its view and the decoded candidates
+        every agent proposes (one C call for the formation); each candidate is packed and
+        decoded once (its N - 1 peers receive the same bytes), through the gate's checks
+        every agent runs its convex-like check on its view and the decoded candidates (one C call)
     every agent's u_i(k|k) -> the plant
 
 Runs are bit for bit those of the event-driven engine, counters included
@@ -35,7 +35,6 @@ from typing import Callable, Optional
 
 import numpy as np
 
-from agents.agent import Agent
 from agents.costfn import LosslessIterations
 from agents.policies import make_policy
 from agents.process import LoopStats
@@ -43,7 +42,7 @@ from cosim.config import Scenario
 from cosim.plants import Plant
 from cosim.sim_process import Simulator
 from cosim.wiring import make_agent, make_simulator
-from netem.messages import Candidate, Input
+from netem.messages import Input
 
 Progress = Callable[[int], None]
 
@@ -88,23 +87,22 @@ class LosslessLoop:
     def _steps(self, progress: Optional[Progress]) -> None:
         s, sim, agents = self.s, self.sim, self.agents
         res, iterations = sim.result, s.controller.iterations
-        exact = self._exact_iterations()
+        batch = LosslessIterations([a.opt.iteration for a in agents], *agents[0].gate.bounds)
+        exact = agents[0].codec.exact
+        decoded = np.empty((s.n, s.controller.horizon, 2))
         z = sim.plant.reset()
         res.poses[0] = z
         for k in range(s.steps):
             zk = _poses(z, k)
-            if exact is not None:
-                code = exact.step(zk, iterations)
-                if code:
-                    raise NotLossless(f"step {k}: the exact step stopped with code {code} "
-                                      "(agents/iteration.c, dmpc_lossless_step)")
+            if exact:  # one C call for the step (see the module docstring)
+                _c(batch.step(zk, iterations), k, "dmpc_lossless_step")
                 for a in agents:
                     a.ran_exact_step(k, iterations)
             else:
                 for a in agents:
                     a.start_step(k, zk)
                 for p in range(iterations):
-                    self._iteration(p)
+                    self._iteration(batch, k, p, decoded)
             u = np.empty((s.n, 2))
             for a in agents:
                 inp = a.finish_step()
@@ -119,19 +117,26 @@ class LosslessLoop:
             if progress is not None:
                 progress(k + 1)
 
-    def _exact_iterations(self) -> Optional[LosslessIterations]:
-        """The whole formation's iterations in one C call, if its codec's round trip is exact."""
-        agents = self.agents
-        if not agents[0].codec.exact:
-            return None
-        return LosslessIterations([a.opt.iteration for a in agents], *agents[0].gate.bounds)
-
-    def _iteration(self, p: int) -> None:
-        """Iteration p of every agent, each candidate packed and decoded once (a codec that is not exact:
-        every agent holds a view of its own, so each runs its own check)."""
-        decoded = [_exchange(a, p) for a in self.agents]
+    def _iteration(self, batch: LosslessIterations, k: int, p: int, decoded: np.ndarray) -> None:
+        """Iteration p of every agent with a codec that is not exact: each candidate packed and decoded
+        once, through the gate's checks, every agent's own check on its own view."""
+        _c(batch.propose_all(), k, "dmpc_propose_all")
+        for j, (a, own) in enumerate(zip(self.agents, batch.owns)):
+            msg = a.proposed(p, own.copy())
+            u = a.gate.check_code(msg)
+            if type(u) is str:
+                raise NotLossless(f"the gate refuses robot {a.i}'s candidate (k={k}, p={p}): {u}")
+            decoded[j] = u
+        _c(batch.check_all(decoded), k, "dmpc_check_all")
         for a in self.agents:
-            a.receive_all(p, decoded)
+            a.received_all(p)
+
+
+def _c(code: int, k: int, call: str) -> None:
+    """A nonzero code of the C loop: a cost evaluation failed or a candidate would be refused, which the
+    event-driven run reports in its own words."""
+    if code:
+        raise NotLossless(f"step {k}: {call} stopped with code {code} (agents/iteration.c)")
 
 
 def _poses(z: np.ndarray, k: int) -> np.ndarray:
@@ -140,15 +145,6 @@ def _poses(z: np.ndarray, k: int) -> np.ndarray:
     if not np.isfinite(zk).all():
         raise NotLossless(f"a non-finite pose at step {k}: the agents refuse it")
     return zk
-
-
-def _exchange(a: Agent, p: int) -> np.ndarray:
-    """Agent a's candidate of iteration p as its peers decode it from the message it sends."""
-    msg: Candidate = a.propose(p)
-    u = a.gate.check_code(msg)
-    if type(u) is str:
-        raise NotLossless(f"the gate refuses robot {a.i}'s candidate (k={msg.k}, p={p}): {u}")
-    return u
 
 
 def _check_input(sim: Simulator, inp: Input, k: int) -> None:
