@@ -288,8 +288,8 @@ class CompiledIteration:
                                     max_backtracks=settings.max_backtracks)
         self._ref = ctypes.byref(self.buffers)
         self._lib = cost._lib
-        self._propose, self._update, self._start_step = self._lib.dmpc_propose, self._lib.dmpc_update, \
-            self._lib.dmpc_start_step
+        self._propose, self._update = self._lib.dmpc_propose, self._lib.dmpc_update
+        self._start_step = self._lib.dmpc_start_step
 
     def start_step(self, z: np.ndarray) -> None:
         """Step t begins at z(t), (N, 3) float64 C-order: bind it and warm-start the view (eq. 21)."""
@@ -340,7 +340,8 @@ class LosslessIterations:
         self._lo, self._hi = (np.ascontiguousarray(b, dtype=float) for b in (gate_lo, gate_hi))
         self.n = len(iterations)
         lib = iterations[0]._lib
-        self._step, self._propose_all, self._check_all = lib.dmpc_lossless_step, lib.dmpc_propose_all, lib.dmpc_check_all
+        self._step, self._propose_all = lib.dmpc_lossless_step, lib.dmpc_propose_all
+        self._check_all = lib.dmpc_check_all
 
     def step(self, z: np.ndarray, count: int) -> int:
         """Every agent starts the step at z (N, 3) float64 C-order, then ``count`` iterations; 0, or the

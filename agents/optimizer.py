@@ -59,8 +59,8 @@ class DistributedOptimizer:
         self.view = np.zeros((self.n, self.horizon, 2))  # u^[p] of every robot, as seen here
         self.cost.set_bounds(self.lower, self.upper)
         p = self.cost.parameters
-        # see _rounding_level; the C works the level out from it per step (dmpc_start_step)
-        self._iteration = self.cost.iteration(self.i, self.view, s, EPS * math.sqrt(p.scale * p.q[1]))
+        per_metre = EPS * math.sqrt(p.scale * p.q[1])  # see _rounding_level; times max |z| per step, in C
+        self._iteration = self.cost.iteration(self.i, self.view, s, per_metre)
         self._cand, self._heard = self._iteration.cand, self._iteration.heard  # filled in place by update()
         self._scale = self.cost.scale
 
