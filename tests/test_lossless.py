@@ -68,25 +68,28 @@ def task(seed: int, n: int, duration_s: float, **sections) -> dict:
 
 CASES = {
     # the exact codec: one C call per step, one direction and one check for the formation
-    "paper example, identity": ("paper", {}),
-    "N = 6, identity": (task(3, 6, 30.0), {}),
-    "N = 3, identity, no-wait": (task(2, 3, 20.0, policy={"name": "no-wait"}), {}),
+    "paper example, identity": "paper",
+    "paper example, its FMU plant": "paper fmu",
+    "N = 6, identity": task(3, 6, 30.0),
+    "N = 3, identity, no-wait": task(2, 3, 20.0, policy={"name": "no-wait"}),
     # lossy codecs: every agent its own view, each check of its own
-    "N = 3, autoencoder": (task(1, 3, 30.0, codec={"name": "autoencoder"}), {}),
-    "N = 4, PCA": (task(4, 4, 25.0, codec={"name": "pca"}), {}),
-    "N = 2, float16": (task(5, 2, 40.0, codec={"name": "identity", "dtype": "float16"}), {}),
+    "N = 3, autoencoder": task(1, 3, 30.0, codec={"name": "autoencoder"}),
+    "N = 4, PCA": task(4, 4, 25.0, codec={"name": "pca"}),
+    "N = 2, float16": task(5, 2, 40.0, codec={"name": "identity", "dtype": "float16"}),
 }
 
 
 def scenario(doc):
     if doc == "paper":
         return load_scenario("paper_example_n2", ["plant={model: exact_unicycle}", "duration_s=60"])
+    if doc == "paper fmu":  # the shipped scenario as it is: the Unicycle FMU stepped by fmpy
+        return load_scenario("paper_example_n2", ["duration_s=20"])
     return validate_scenario(doc)
 
 
 @pytest.mark.parametrize("case", list(CASES))
 def test_the_lossless_loop_is_the_event_driven_run_bit_for_bit(case, paths):
-    s = scenario(CASES[case][0])
+    s = scenario(CASES[case])
     assert lossless.applies(s)
     reference = inproc._run_event_driven(s, None, None)
     rec = inproc.run_inproc(s)
