@@ -5,7 +5,6 @@ set:
 - 'network={delay_ms: 2.0, loss: {model: bernoulli, rate: 0.0}, mac_overhead_bytes:
   38, name: medium_loss, queue_packets: 100, shared_medium: {airtime_overhead_us:
   100.0, capacity_kbps: 1000}, topics: [candidate]}'
-- duration_s=50
 grid:
   codec:
     FC:
@@ -20,9 +19,13 @@ grid:
   - 10
   network.shared_medium.capacity_kbps:
   - 500
+  - 1000
   - 2000
+  - 4000
   - 8000
   network.loss.rate:
   - 0.0
+  - 0.1
+  - 0.2
   - 0.3
 repeat: 1
