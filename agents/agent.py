@@ -57,9 +57,12 @@ class Agent:
 
     def start_step(self, k: int, z: np.ndarray) -> None:
         """Begin step k at the measured formation state z(k), (N, 3)."""
+        self._begin(k)
+        self.opt.start_step(z)
+
+    def _begin(self, k: int) -> None:
         self.k = k
         self._used.clear()
-        self.opt.start_step(z)
 
     def propose(self, p: int) -> Candidate:
         """Iteration p: compute, encode and return the own candidate message."""
@@ -72,11 +75,6 @@ class Agent:
         wire_id, fingerprint = self._wire
         return Candidate(sender=self.i, k=self.k, p=p, codec=wire_id, model=fingerprint,
                          code=self.codec.pack(self._own))
-
-    @property
-    def candidate(self) -> Optional[np.ndarray]:
-        """The own candidate u_i^[p+1] of the latest :meth:`propose`, as computed (not decoded)."""
-        return self._own
 
     def admit(self, msgs) -> list[Candidate]:
         """The received candidates that pass this agent's gate (:mod:`agents.gate`); the rest counted."""
@@ -99,17 +97,19 @@ class Agent:
     def received_all(self, p: int) -> None:
         """Iteration p ended with every peer's candidate of (k, p), admitted (the lossless lock-step
         loop, cosim/engines/lossless.py, ran the check in C): count them."""
-        self.stats.expected += self.n - 1
-        self.stats.received += self.n - 1
+        self._count_all_received(1)
 
     def ran_exact_step(self, k: int, count: int) -> None:
         """Step k and its ``count`` iterations ran in C, every candidate exchanged exactly
-        (cosim/engines/lossless.py): take the step's number and count the messages."""
-        self.k = k
-        self._used.clear()
+        (cosim/engines/lossless.py): begin the step as :meth:`start_step` does and count the messages."""
+        self._begin(k)
         self.stats.sent += count
-        self.stats.expected += count * (self.n - 1)
-        self.stats.received += count * (self.n - 1)
+        self._count_all_received(count)
+
+    def _count_all_received(self, iterations: int) -> None:
+        """``iterations`` iterations in which every awaited peer's candidate arrived on time."""
+        self.stats.expected += iterations * (self.n - 1)
+        self.stats.received += iterations * (self.n - 1)
 
     def _take(self, j: int, p: int, msg: Optional[Candidate]) -> Optional[np.ndarray]:
         prev = self._used.get(j)
